@@ -1,0 +1,6 @@
+//! Robot and object descriptions: MJCF reading, the Adroit hand, YCB objects and stand-ins.
+
+pub mod adroit;
+pub mod mjcf;
+pub mod objects;
+pub mod robot;

@@ -1,0 +1,5 @@
+//! The rapier3d scene: table, robot multibody, object; stepping, contacts and snapshots.
+
+pub mod scene;
+
+pub use scene::{Scene, SimConfig, Snapshot};

@@ -1,0 +1,728 @@
+//! The physical scene: a table (top at z = 0), one robot as a single rapier multibody, one
+//! manipulated object, stepped at a fixed control rate with position servos.
+//!
+//! Model structure (why it looks like this):
+//! * MJCF bodies with several joints (the Adroit forearm: ARTx/y/z, ARRx/y/z) become a chain of
+//!   links, one joint each; the intermediate "spacer" links carry no mass beyond a tiny
+//!   regulariser. Bodies without joints (the `*_point` bodies) are welded into their parent link.
+//! * Position actuators are rapier's implicit joint springs (`kp`, rest = control target), joint
+//!   damping and armature are rapier's per-DoF multibody damping and armature: the same implicit
+//!   treatment MuJoCo gives damping, so the stiff root servos are stable at 2.5 ms.
+//! * Gravity compensation (upstream applies `qfrc_bias` every control step): hand links have
+//!   `gravity_scale = 0`.
+//! * The finger coupling tendons `T_*J1c` become rapier DoF couplings.
+//! * Collision filtering follows MuJoCo's contype/conaffinity: the hand collides with the object
+//!   and the table, never with itself.
+
+use crate::error::{Result, VividexError};
+use crate::model::mjcf::{GeomShape, JointKind};
+use crate::model::objects::{ObjectSpec, Piece};
+use crate::model::robot::{body_local, Robot};
+use rapier3d::na::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::prelude::*;
+use std::sync::Arc;
+
+/// Collision group of robot geoms.
+const GROUP_HAND: Group = Group::GROUP_1;
+/// Collision group of the manipulated object(s).
+const GROUP_OBJECT: Group = Group::GROUP_2;
+/// Collision group of the table.
+const GROUP_TABLE: Group = Group::GROUP_3;
+
+/// Mass (kg) and principal inertia (kg m^2) of the massless spacer links of multi-joint bodies.
+const SPACER_MASS: f64 = 1e-3;
+const SPACER_INERTIA: f64 = 1e-7;
+
+/// Simulation settings. Defaults as upstream ([MJ] `table.xml`): 2.5 ms x 10 substeps = 40 Hz.
+#[derive(Clone, Debug)]
+pub struct SimConfig {
+    /// Physics time step (s). Upstream: 0.0025.
+    pub timestep: f64,
+    /// Physics steps per control step. Upstream: 10.
+    pub substeps: usize,
+    /// Solver iterations per physics step (rapier default 4).
+    pub solver_iterations: usize,
+    /// Contact spring natural frequency (Hz) of rapier's soft contacts (rapier default 30).
+    pub contact_frequency: f64,
+    /// Contact damping ratio (rapier default 5).
+    pub contact_damping_ratio: f64,
+    /// Allowed penetration before correction (m).
+    pub allowed_linear_error: f64,
+    /// Gravity (m/s^2), along -z.
+    pub gravity: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            timestep: 0.0025,
+            substeps: 10,
+            solver_iterations: 4,
+            contact_frequency: 30.0,
+            contact_damping_ratio: 5.0,
+            allowed_linear_error: 0.0005,
+            gravity: 9.81,
+        }
+    }
+}
+
+impl SimConfig {
+    /// Duration of one control step (s).
+    pub fn control_dt(&self) -> f64 {
+        self.timestep * self.substeps as f64
+    }
+}
+
+/// Where one generalized coordinate lives in the multibody.
+#[derive(Clone, Copy, Debug)]
+struct Dof {
+    link: usize,
+    axis: usize,
+    assembly: usize,
+}
+
+/// The simulation state that a snapshot restores.
+#[derive(Clone)]
+struct PhysState {
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    multibody_joints: MultibodyJointSet,
+    impulse_joints: ImpulseJointSet,
+    islands: IslandManager,
+    broad_phase: DefaultBroadPhase,
+    narrow_phase: NarrowPhase,
+    ctrl: Vec<f64>,
+}
+
+/// An opaque saved state; [`Scene::restore`] brings the scene back to it exactly.
+#[derive(Clone)]
+pub struct Snapshot(Box<PhysState>);
+
+/// Handles of the manipulated object.
+#[derive(Clone, Debug)]
+pub struct ObjectHandles {
+    pub body: RigidBodyHandle,
+    pub colliders: Vec<ColliderHandle>,
+    pub spec: ObjectSpec,
+}
+
+/// A built scene.
+pub struct Scene {
+    pub robot: Arc<Robot>,
+    pub config: SimConfig,
+    state: PhysState,
+    pipeline: PhysicsPipeline,
+    ccd: CCDSolver,
+    soft_bodies: SoftBodySet,
+    params: IntegrationParameters,
+    /// Rigid body of each robot body (welded bodies share their parent's).
+    body_rb: Vec<RigidBodyHandle>,
+    /// Pose of each robot body relative to its rigid body.
+    body_offset: Vec<Isometry3<f64>>,
+    dofs: Vec<Dof>,
+    multibody: MultibodyIndex,
+    /// Colliders of each robot body.
+    body_colliders: Vec<Vec<ColliderHandle>>,
+    /// Every robot collider.
+    pub robot_colliders: Vec<ColliderHandle>,
+    pub table: ColliderHandle,
+    pub object: Option<ObjectHandles>,
+    /// Per actuator: qpos index, kp.
+    actuator_dof: Vec<(usize, f64)>,
+}
+
+fn v(x: &Vector3<f64>) -> Vector {
+    Vector::new(x.x as Real, x.y as Real, x.z as Real)
+}
+
+fn pose(iso: &Isometry3<f64>) -> Pose {
+    let q = iso.rotation.quaternion();
+    Pose::from_parts(
+        v(&iso.translation.vector),
+        Rotation::from_xyzw(q.i as Real, q.j as Real, q.k as Real, q.w as Real).normalize(),
+    )
+}
+
+/// Converts a rapier pose to nalgebra f64.
+pub fn to_iso(p: &Pose) -> Isometry3<f64> {
+    let r = p.rotation;
+    Isometry3::from_parts(
+        Translation3::new(p.translation.x as f64, p.translation.y as f64, p.translation.z as f64),
+        UnitQuaternion::from_quaternion(rapier3d::na::Quaternion::new(r.w as f64, r.x as f64, r.y as f64, r.z as f64)),
+    )
+}
+
+fn to_v3(x: Vector) -> Vector3<f64> {
+    Vector3::new(x.x as f64, x.y as f64, x.z as f64)
+}
+
+/// A frame whose x axis is `axis` (rapier joints move along / about their local x axis).
+fn axis_frame(axis: &Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::rotation_between(&Vector3::x(), axis).unwrap_or_else(|| {
+        // axis = -x
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+    })
+}
+
+fn groups(member: Group, filter: Group) -> InteractionGroups {
+    InteractionGroups::new(member, filter, InteractionTestMode::And)
+}
+
+impl Scene {
+    /// Builds the scene: table, robot and (optionally) an object at the given world pose.
+    pub fn new(robot: Arc<Robot>, object: Option<ObjectSpec>, config: SimConfig) -> Result<Self> {
+        if !(config.timestep > 0.0 && config.timestep.is_finite()) || config.substeps == 0 {
+            return Err(VividexError::Value(format!(
+                "timestep must be positive and substeps >= 1, got {} and {}",
+                config.timestep, config.substeps
+            )));
+        }
+        let mut bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
+        let mut mb_joints = MultibodyJointSet::new();
+
+        // Table: box 0.9 x 0.9 x 0.05, top at z = 0 ([MJ] table.xml).
+        let table_rb = bodies.insert(RigidBodyBuilder::fixed().build());
+        let table = colliders.insert_with_parent(
+            ColliderBuilder::cuboid(0.45, 0.45, 0.025)
+                .translation(Vector::new(0.0, 0.0, -0.025))
+                .friction(1.0)
+                .friction_combine_rule(CoefficientCombineRule::Max)
+                .collision_groups(groups(GROUP_TABLE, GROUP_HAND | GROUP_OBJECT))
+                .build(),
+            table_rb,
+            &mut bodies,
+        );
+
+        // Robot.
+        let base_rb = bodies.insert(RigidBodyBuilder::fixed().pose(pose(&robot.base)).build());
+        let n = robot.bodies.len();
+        let mut body_rb = vec![base_rb; n];
+        let mut body_offset = vec![Isometry3::identity(); n];
+        let mut body_colliders = vec![vec![]; n];
+        let mut robot_colliders = vec![];
+        let mut joint_rb: Vec<RigidBodyHandle> = vec![];
+        let world_poses = robot.forward_kinematics(&vec![0.0; robot.dof()]);
+        for (bi, b) in robot.bodies.iter().enumerate() {
+            let (parent_rb, parent_offset) = match b.parent {
+                Some(p) => (body_rb[p], body_offset[p]),
+                None => (base_rb, Isometry3::identity()),
+            };
+            if b.joints.is_empty() {
+                body_rb[bi] = parent_rb;
+                body_offset[bi] = parent_offset * body_local(b);
+            } else {
+                let mut prev = parent_rb;
+                let mut frame1_prefix = parent_offset * body_local(b);
+                let last = b.joints.len() - 1;
+                for (k, j) in b.joints.iter().enumerate() {
+                    let mprops = if k == last {
+                        match &b.inertial {
+                            Some(i) => MassProperties::with_principal_inertia_frame(
+                                v(&i.pos),
+                                i.mass as Real,
+                                v(&i.diaginertia),
+                                pose(&Isometry3::from_parts(Translation3::identity(), i.quat)).rotation,
+                            ),
+                            None => MassProperties::new(Vector::ZERO, SPACER_MASS as Real, Vector::splat(SPACER_INERTIA as Real)),
+                        }
+                    } else {
+                        MassProperties::new(Vector::ZERO, SPACER_MASS as Real, Vector::splat(SPACER_INERTIA as Real))
+                    };
+                    let rb = bodies.insert(
+                        RigidBodyBuilder::dynamic()
+                            .pose(pose(&world_poses[bi]))
+                            .gravity_scale(0.0)
+                            .can_sleep(false)
+                            .additional_mass_properties(mprops)
+                            .build(),
+                    );
+                    let jframe = Isometry3::from_parts(Translation3::from(j.pos), axis_frame(&j.axis));
+                    let frame1 = frame1_prefix * jframe;
+                    let (mask, axis) = match j.kind {
+                        JointKind::Hinge => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
+                        JointKind::Slide => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
+                    };
+                    let mut builder = GenericJointBuilder::new(mask).local_frame1(pose(&frame1)).local_frame2(pose(&jframe));
+                    if let Some((lo, hi)) = j.range {
+                        builder = builder.limits(axis, [lo as Real, hi as Real]);
+                    }
+                    mb_joints.insert(prev, rb, builder.build(), true).ok_or_else(|| {
+                        VividexError::Value(format!("could not insert joint {} into the multibody", j.name))
+                    })?;
+                    joint_rb.push(rb);
+                    prev = rb;
+                    frame1_prefix = Isometry3::identity();
+                }
+                body_rb[bi] = prev;
+                body_offset[bi] = Isometry3::identity();
+            }
+            // Mass of joint-less bodies is added to the link they are welded to.
+            let rb = body_rb[bi];
+            let offset = body_offset[bi];
+            if b.joints.is_empty() {
+                let mut extra = MassProperties::default();
+                if let Some(i) = &b.inertial {
+                    let f = offset * Isometry3::from_parts(Translation3::from(i.pos), i.quat);
+                    extra += MassProperties::with_principal_inertia_frame(
+                        v(&f.translation.vector),
+                        i.mass as Real,
+                        v(&i.diaginertia),
+                        pose(&f).rotation,
+                    );
+                } else {
+                    for g in &b.geoms {
+                        if let GeomShape::Sphere { radius } = g.shape {
+                            let m = g.mass.unwrap_or(g.density * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3));
+                            let c = offset * Point3::from(g.pos);
+                            extra += MassProperties::new(v(&c.coords), m as Real, Vector::splat((0.4 * m * radius * radius) as Real));
+                        }
+                    }
+                }
+                if extra.mass() > 0.0 && rb != base_rb {
+                    let body = &mut bodies[rb];
+                    let current = body.mass_properties().local_mprops;
+                    body.set_additional_mass_properties(current + extra, true);
+                }
+            }
+            for g in b.geoms.iter().filter(|g| g.collides() && g.conaffinity | g.contype != 0) {
+                // Hand geoms: only the DC_Hand collision class collides (contype 1).
+                if g.contype == 0 {
+                    continue;
+                }
+                let shape = match g.shape {
+                    GeomShape::Capsule { radius, half_length } => SharedShape::capsule_z(half_length as Real, radius as Real),
+                    GeomShape::Box { half_extents } => {
+                        SharedShape::cuboid(half_extents.x as Real, half_extents.y as Real, half_extents.z as Real)
+                    }
+                    GeomShape::Sphere { radius } => SharedShape::ball(radius as Real),
+                    GeomShape::Cylinder { radius, half_length } => {
+                        // rapier cylinders are along y; MJCF along z.
+                        SharedShape::cylinder(half_length as Real, radius as Real)
+                    }
+                    _ => continue,
+                };
+                let mut local = offset * Isometry3::from_parts(Translation3::from(g.pos), g.quat);
+                if matches!(g.shape, GeomShape::Cylinder { .. }) {
+                    local *= UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+                }
+                let h = colliders.insert_with_parent(
+                    ColliderBuilder::new(shape)
+                        .position(pose(&local))
+                        .density(0.0)
+                        .friction(g.friction as Real)
+                        .friction_combine_rule(CoefficientCombineRule::Max)
+                        .collision_groups(groups(GROUP_HAND, GROUP_OBJECT | GROUP_TABLE))
+                        .build(),
+                    rb,
+                    &mut bodies,
+                );
+                body_colliders[bi].push(h);
+                robot_colliders.push(h);
+            }
+        }
+
+        // Multibody parameters per DoF.
+        let first = *joint_rb.first().ok_or_else(|| VividexError::Value("robot has no joints".into()))?;
+        let mb_index = mb_joints.rigid_body_link(first).unwrap().multibody;
+        let mut dofs = Vec::with_capacity(robot.dof());
+        {
+            let mb = mb_joints.get_multibody_mut(mb_index).unwrap();
+            // Settle the root type first (a fixed root removes 6 DoFs and renumbers the rest).
+            mb.forward_kinematics(&bodies, true);
+            mb.set_self_contacts_enabled(false);
+            for (qi, (_, j)) in robot.joints.iter().enumerate() {
+                let rb = joint_rb[qi];
+                let link = mb.links().position(|l| l.rigid_body_handle() == rb).unwrap();
+                let assembly = mb.link(link).unwrap().assembly_id();
+                let axis = match j.kind {
+                    JointKind::Hinge => 3,
+                    JointKind::Slide => 0,
+                };
+                mb.damping_mut()[assembly] = j.damping as Real;
+                mb.armature_mut()[assembly] = j.armature as Real;
+                mb.frictions_mut()[assembly] = j.frictionloss as Real;
+                dofs.push(Dof { link, axis, assembly });
+            }
+            for c in &robot.couplings {
+                let (a, b) = (dofs[c.leader], dofs[c.follower]);
+                mb.add_dof_coupling(MultibodyDofCoupling {
+                    link1: a.link,
+                    dof1: 0,
+                    axis1: a.axis,
+                    link2: b.link,
+                    dof2: 0,
+                    axis2: b.axis,
+                    coeff: c.coeff as Real,
+                    offset: 0.0,
+                });
+            }
+        }
+        let actuator_dof: Vec<(usize, f64)> = robot.actuators.iter().map(|a| (a.joint, a.kp)).collect();
+
+        // Object.
+        let object = match object {
+            Some(spec) => Some(Self::insert_object(&mut bodies, &mut colliders, spec)?),
+            None => None,
+        };
+
+        let mut params = IntegrationParameters::default();
+        params.dt = config.timestep as Real;
+        params.num_solver_iterations = config.solver_iterations.max(1);
+        params.contact_softness.natural_frequency = config.contact_frequency as Real;
+        params.contact_softness.damping_ratio = config.contact_damping_ratio as Real;
+        params.normalized_allowed_linear_error = config.allowed_linear_error as Real;
+        let ctrl = vec![0.0; robot.actuators.len()];
+        let mut scene = Scene {
+            robot,
+            config,
+            state: PhysState {
+                bodies,
+                colliders,
+                multibody_joints: mb_joints,
+                impulse_joints: ImpulseJointSet::new(),
+                islands: IslandManager::new(),
+                broad_phase: DefaultBroadPhase::default(),
+                narrow_phase: NarrowPhase::new(),
+                ctrl,
+            },
+            pipeline: PhysicsPipeline::new(),
+            ccd: CCDSolver::new(),
+            soft_bodies: SoftBodySet::new(),
+            params,
+            body_rb,
+            body_offset,
+            dofs,
+            multibody: mb_index,
+            body_colliders,
+            robot_colliders,
+            table,
+            object,
+            actuator_dof,
+        };
+        let zero = vec![0.0; scene.robot.dof()];
+        scene.set_qpos(&zero)?;
+        scene.set_ctrl(&scene.ctrl_for_qpos(&zero))?;
+        Ok(scene)
+    }
+
+    fn insert_object(bodies: &mut RigidBodySet, colliders: &mut ColliderSet, spec: ObjectSpec) -> Result<ObjectHandles> {
+        let body = bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .translation(Vector::new(0.0, 0.0, spec.origin_height as Real))
+                .can_sleep(false)
+                .build(),
+        );
+        let mut handles = vec![];
+        for (k, piece) in spec.pieces.iter().enumerate() {
+            let (shape, local) = match piece {
+                Piece::Convex { points } => {
+                    let pts: Vec<Vector> = points.iter().map(|p| v(&p.coords)).collect();
+                    let s = SharedShape::convex_hull(&pts).ok_or_else(|| {
+                        VividexError::Value(format!("object {}: piece {k} has a degenerate convex hull", spec.id))
+                    })?;
+                    (s, Isometry3::identity())
+                }
+                Piece::Cuboid { half, pose } => (SharedShape::cuboid(half.x as Real, half.y as Real, half.z as Real), *pose),
+                Piece::Cylinder { radius, half_height, pose } => (
+                    SharedShape::cylinder(*half_height as Real, *radius as Real),
+                    pose * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+                ),
+                Piece::Capsule { radius, half_height, pose } => {
+                    (SharedShape::capsule_z(*half_height as Real, *radius as Real), *pose)
+                }
+            };
+            let mut builder = ColliderBuilder::new(shape)
+                .position(self::pose(&local))
+                .friction(spec.friction as Real)
+                .friction_combine_rule(CoefficientCombineRule::Max)
+                .collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_TABLE | GROUP_OBJECT));
+            builder = match &spec.piece_masses {
+                Some(m) => builder.mass(m[k] as Real),
+                None => builder.density(spec.density as Real),
+            };
+            handles.push(colliders.insert_with_parent(builder.build(), body, bodies));
+        }
+        Ok(ObjectHandles { body, colliders: handles, spec })
+    }
+
+    fn mb(&self) -> &Multibody {
+        self.state.multibody_joints.get_multibody(self.multibody).unwrap()
+    }
+
+    fn mb_mut(&mut self) -> &mut Multibody {
+        self.state.multibody_joints.get_multibody_mut(self.multibody).unwrap()
+    }
+
+    /// Joint positions in qpos order.
+    pub fn qpos(&self) -> Vec<f64> {
+        let mb = self.mb();
+        self.dofs.iter().map(|d| mb.link(d.link).unwrap().joint().coords()[d.axis] as f64).collect()
+    }
+
+    /// Joint velocities in qpos order.
+    pub fn qvel(&self) -> Vec<f64> {
+        let vel = self.mb().generalized_velocity();
+        self.dofs.iter().map(|d| vel[d.assembly] as f64).collect()
+    }
+
+    /// Teleports the robot to joint positions `q` with zero velocity.
+    pub fn set_qpos(&mut self, q: &[f64]) -> Result<()> {
+        check_len("qpos", q, self.robot.dof())?;
+        check_finite("qpos", q)?;
+        let current = self.qpos();
+        let ndofs = self.mb().ndofs();
+        let mut disp = vec![0.0 as Real; ndofs];
+        for (i, d) in self.dofs.iter().enumerate() {
+            disp[d.assembly] = (q[i] - current[i]) as Real;
+        }
+        let dofs = self.dofs.clone();
+        let mb = self.mb_mut();
+        mb.apply_displacements(&disp);
+        mb.generalized_velocity_mut().fill(0.0);
+        let _ = dofs;
+        let idx = self.multibody;
+        let PhysState { bodies, multibody_joints, .. } = &mut self.state;
+        let mb = multibody_joints.get_multibody_mut(idx).unwrap();
+        mb.forward_kinematics(bodies, false);
+        mb.update_rigid_bodies(bodies, false);
+        Ok(())
+    }
+
+    /// Control targets whose servos hold `q` (clipped to the control ranges).
+    pub fn ctrl_for_qpos(&self, q: &[f64]) -> Vec<f64> {
+        self.robot
+            .actuators
+            .iter()
+            .map(|a| q[a.joint].clamp(a.ctrlrange.0, a.ctrlrange.1))
+            .collect()
+    }
+
+    /// Current control targets (one per actuator).
+    pub fn ctrl(&self) -> &[f64] {
+        &self.state.ctrl
+    }
+
+    /// Sets the servo targets (one per actuator, clipped to the control ranges).
+    pub fn set_ctrl(&mut self, ctrl: &[f64]) -> Result<()> {
+        check_len("ctrl", ctrl, self.robot.actuators.len())?;
+        check_finite("ctrl", ctrl)?;
+        let clipped: Vec<f64> = ctrl
+            .iter()
+            .zip(&self.robot.actuators)
+            .map(|(c, a)| c.clamp(a.ctrlrange.0, a.ctrlrange.1))
+            .collect();
+        let targets: Vec<(Dof, f64, f64)> =
+            self.actuator_dof.iter().zip(&clipped).map(|(&(j, kp), &c)| (self.dofs[j], kp, c)).collect();
+        let mb = self.mb_mut();
+        for (d, kp, c) in targets {
+            mb.link_mut(d.link).unwrap().joint.set_spring(d.axis, kp as Real, c as Real);
+        }
+        self.state.ctrl = clipped;
+        Ok(())
+    }
+
+    /// Advances one control step (`substeps` physics steps) with the current targets.
+    pub fn step(&mut self) {
+        for _ in 0..self.config.substeps {
+            self.physics_step();
+        }
+    }
+
+    /// One physics step.
+    pub fn physics_step(&mut self) {
+        let s = &mut self.state;
+        self.pipeline.step(
+            Vector::new(0.0, 0.0, -self.config.gravity as Real),
+            &self.params,
+            &mut s.islands,
+            &mut s.broad_phase,
+            &mut s.narrow_phase,
+            &mut s.bodies,
+            &mut s.colliders,
+            &mut s.impulse_joints,
+            &mut s.multibody_joints,
+            &mut self.soft_bodies,
+            &mut self.ccd,
+            &(),
+            &(),
+        );
+    }
+
+    /// Saves the full state.
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot(Box::new(self.state.clone()))
+    }
+
+    /// Restores a saved state exactly.
+    pub fn restore(&mut self, snap: &Snapshot) {
+        self.state = (*snap.0).clone();
+    }
+
+    /// World pose of robot body `i`.
+    pub fn body_pose(&self, i: usize) -> Isometry3<f64> {
+        let rb = &self.state.bodies[self.body_rb[i]];
+        to_iso(rb.position()) * self.body_offset[i]
+    }
+
+    /// Linear and angular velocity (world frame) of robot body `i` at its frame origin.
+    pub fn body_velocity(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let rb = &self.state.bodies[self.body_rb[i]];
+        let p = self.body_pose(i).translation.vector;
+        let lin = rb.velocity_at_point(v(&p));
+        (to_v3(lin), to_v3(rb.angvel()))
+    }
+
+    /// World pose of the object body origin.
+    pub fn object_pose(&self) -> Option<Isometry3<f64>> {
+        self.object.as_ref().map(|o| to_iso(self.state.bodies[o.body].position()))
+    }
+
+    /// World position of the object's centre of mass.
+    pub fn object_com(&self) -> Option<Vector3<f64>> {
+        self.object.as_ref().map(|o| to_v3(self.state.bodies[o.body].center_of_mass()))
+    }
+
+    /// Object linear and angular velocity (at the COM).
+    pub fn object_velocity(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        self.object.as_ref().map(|o| {
+            let rb = &self.state.bodies[o.body];
+            (to_v3(rb.linvel()), to_v3(rb.angvel()))
+        })
+    }
+
+    /// Object mass (kg).
+    pub fn object_mass(&self) -> Option<f64> {
+        self.object.as_ref().map(|o| self.state.bodies[o.body].mass() as f64)
+    }
+
+    /// Teleports the object (body origin pose) with zero velocity.
+    pub fn set_object_pose(&mut self, iso: &Isometry3<f64>) {
+        if let Some(o) = &self.object {
+            let rb = &mut self.state.bodies[o.body];
+            rb.set_position(pose(iso), true);
+            rb.set_linvel(Vector::ZERO, true);
+            rb.set_angvel(Vector::ZERO, true);
+        }
+    }
+
+    /// Makes the object kinematic (moved by [`Self::set_object_kinematic_target`]) or dynamic.
+    pub fn set_object_kinematic(&mut self, kinematic: bool) {
+        if let Some(o) = &self.object {
+            let t = if kinematic { RigidBodyType::KinematicPositionBased } else { RigidBodyType::Dynamic };
+            self.state.bodies[o.body].set_body_type(t, true);
+        }
+    }
+
+    /// Next pose of a kinematic object.
+    pub fn set_object_kinematic_target(&mut self, iso: &Isometry3<f64>) {
+        if let Some(o) = &self.object {
+            self.state.bodies[o.body].set_next_kinematic_position(pose(iso));
+        }
+    }
+
+    fn pair_touching(&self, a: ColliderHandle, b: ColliderHandle) -> bool {
+        self.state
+            .narrow_phase
+            .contact_pair(a, b)
+            .map(|p| p.has_any_active_contact())
+            .unwrap_or(false)
+    }
+
+    fn touching_object(&self, cs: &[ColliderHandle]) -> bool {
+        match &self.object {
+            Some(o) => cs.iter().any(|&c| o.colliders.iter().any(|&oc| self.pair_touching(c, oc))),
+            None => false,
+        }
+    }
+
+    /// Whether any collider of robot body `i` touches the object.
+    pub fn body_touches_object(&self, i: usize) -> bool {
+        self.touching_object(&self.body_colliders[i])
+    }
+
+    /// Whether any robot collider touches the object.
+    pub fn robot_touches_object(&self) -> bool {
+        self.touching_object(&self.robot_colliders)
+    }
+
+    /// Whether the object touches the table.
+    pub fn object_touches_table(&self) -> bool {
+        self.touching_object(&[self.table])
+    }
+
+    /// Number of contact points between the robot and the object.
+    pub fn robot_object_contact_count(&self) -> usize {
+        let Some(o) = &self.object else { return 0 };
+        let mut n = 0;
+        for &c in &self.robot_colliders {
+            for &oc in &o.colliders {
+                if let Some(p) = self.state.narrow_phase.contact_pair(c, oc) {
+                    n += p.manifolds().iter().map(|m| m.data.solver_contacts.len()).sum::<usize>();
+                }
+            }
+        }
+        n
+    }
+
+    /// Deepest penetration (m, >= 0) between any robot collider and the object.
+    pub fn max_robot_object_penetration(&self) -> f64 {
+        let Some(o) = &self.object else { return 0.0 };
+        let mut depth: f64 = 0.0;
+        for &c in &self.robot_colliders {
+            for &oc in &o.colliders {
+                if let Some(p) = self.state.narrow_phase.contact_pair(c, oc) {
+                    for m in p.manifolds().iter() {
+                        for pt in &m.points {
+                            depth = depth.max(-(pt.dist as f64));
+                        }
+                    }
+                }
+            }
+        }
+        depth
+    }
+
+    /// Whether every body, joint and velocity is finite.
+    pub fn is_finite(&self) -> bool {
+        self.qpos().iter().chain(self.qvel().iter()).all(|x| x.is_finite())
+            && self.state.bodies.iter().all(|(_, b)| {
+                let p = b.position();
+                p.translation.is_finite() && b.linvel().is_finite() && b.angvel().is_finite()
+            })
+    }
+
+    /// Rigid body of robot body `i` (welded bodies share their parent's).
+    pub fn body_rigid_body(&self, i: usize) -> RigidBodyHandle {
+        self.body_rb[i]
+    }
+
+    /// Colliders attached to robot body `i`.
+    pub fn body_colliders(&self, i: usize) -> &[ColliderHandle] {
+        &self.body_colliders[i]
+    }
+
+    /// Read access to the collider set (for rendering and queries).
+    pub fn colliders(&self) -> &ColliderSet {
+        &self.state.colliders
+    }
+
+    /// Read access to the rigid bodies.
+    pub fn bodies(&self) -> &RigidBodySet {
+        &self.state.bodies
+    }
+}
+
+fn check_len(what: &str, x: &[f64], n: usize) -> Result<()> {
+    if x.len() != n {
+        return Err(VividexError::Value(format!("{what} must have shape ({n},), got ({},)", x.len())));
+    }
+    Ok(())
+}
+
+fn check_finite(what: &str, x: &[f64]) -> Result<()> {
+    if let Some(i) = x.iter().position(|c| !c.is_finite()) {
+        return Err(VividexError::Value(format!("{what}[{i}] is not finite ({})", x[i])));
+    }
+    Ok(())
+}
