@@ -4,9 +4,12 @@
 //! [`tasks`] (reward, observation, evaluation) -> [`batch`] (vectorised stepping).
 //! [`model`] reads robots and objects; [`error`] is the one error type.
 
+pub mod builtin;
 pub mod error;
 pub mod math;
 pub mod model;
+pub mod reference;
 pub mod sim;
+pub mod tasks;
 
 pub use error::{Result, VividexError};

@@ -1,0 +1,201 @@
+//! Per-episode reference augmentation (spec section 1, [MJ] `control.py::initialize_episode`):
+//! rotate the canonical reference about world z through the origin, translate it, then retarget its
+//! tail to the episode's goal. Object poses, hand points and the Adroit root joints are transformed
+//! consistently (the upstream pivot bug, which used qpos[1] as world y, is not reproduced).
+
+use super::trajectory::Reference;
+use crate::math::euler_xyz_intrinsic;
+use rapier3d::na::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+/// How the tail of the reference is bent toward the goal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TailMode {
+    /// Straight line, constant orientation (relocate).
+    Relocate,
+    /// Rotate about world y up to `angle` while moving (pour: -2 pi / 3).
+    Pour { angle: f64 },
+    /// Rotate about world x up to `angle`, then `descent_steps` frames of `descent` m down (place).
+    Place { angle: f64, descent_steps: usize, descent: f64 },
+}
+
+/// Parameters of the tail retargeting.
+#[derive(Clone, Copy, Debug)]
+pub struct TailParams {
+    pub mode: TailMode,
+    /// Truncate at the first frame where the object rose more than this above frame 0 (m).
+    pub lift_truncation: f64,
+    /// Waypoint spacing (m).
+    pub waypoint_spacing: f64,
+    /// Pour and place: the goal height is replaced by the keyframe height.
+    pub goal_z_from_keyframe: bool,
+}
+
+/// The mapping between the Adroit root joints and a world pose of the forearm.
+#[derive(Clone, Debug)]
+pub struct RootFrame {
+    /// Forearm body pose at zero joints.
+    pub base: Isometry3<f64>,
+}
+
+impl RootFrame {
+    /// World position and orientation of the forearm for the first 6 joints.
+    pub fn world_pose(&self, q: &[f64]) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        let p = self.base.translation.vector + self.base.rotation * Vector3::new(q[0], q[1], q[2]);
+        let r = self.base.rotation * euler_xyz_intrinsic(q[3], q[4], q[5]);
+        (p, r)
+    }
+
+    /// Applies the world rigid motion `m` to the hand pose encoded in `q[..6]`.
+    pub fn transform(&self, q: &mut [f64], m: &Isometry3<f64>) {
+        let (p, r) = self.world_pose(q);
+        let p2 = m.rotation * p + m.translation.vector;
+        let local = self.base.rotation.inverse() * (p2 - self.base.translation.vector);
+        q[0] = local.x;
+        q[1] = local.y;
+        q[2] = local.z;
+        let rj = self.base.rotation.inverse() * m.rotation * r;
+        let (a, b, c) = euler_xyz_from(&rj, [q[3], q[4], q[5]]);
+        q[3] = a;
+        q[4] = b;
+        q[5] = c;
+    }
+
+    /// Translates the hand in world coordinates.
+    pub fn translate(&self, q: &mut [f64], d: &Vector3<f64>) {
+        let local = self.base.rotation.inverse() * d;
+        q[0] += local.x;
+        q[1] += local.y;
+        q[2] += local.z;
+    }
+}
+
+/// Intrinsic xyz Euler angles of `r` (R = Rx(a) Ry(b) Rz(c)), the branch closest to `near`.
+pub fn euler_xyz_from(r: &UnitQuaternion<f64>, near: [f64; 3]) -> (f64, f64, f64) {
+    let m: Matrix3<f64> = *r.to_rotation_matrix().matrix();
+    let b = m[(0, 2)].clamp(-1.0, 1.0).asin();
+    let a = (-m[(1, 2)]).atan2(m[(2, 2)]);
+    let c = (-m[(0, 1)]).atan2(m[(0, 0)]);
+    let wrap = |x: f64, target: f64| {
+        let two_pi = 2.0 * std::f64::consts::PI;
+        x + ((target - x) / two_pi).round() * two_pi
+    };
+    let pi = std::f64::consts::PI;
+    let s1 = (wrap(a, near[0]), wrap(b, near[1]), wrap(c, near[2]));
+    let s2 = (wrap(a + pi, near[0]), wrap(pi - b, near[1]), wrap(c + pi, near[2]));
+    let d = |s: (f64, f64, f64)| (s.0 - near[0]).abs() + (s.1 - near[1]).abs() + (s.2 - near[2]).abs();
+    if d(s1) <= d(s2) {
+        s1
+    } else {
+        s2
+    }
+}
+
+/// The reference of one episode.
+#[derive(Clone, Debug)]
+pub struct EpisodeReference {
+    /// Pre-grasp window, frames `start_step..=pregrasp_step` (length = pregrasp steps).
+    pub pre_qpos: Vec<Vec<f64>>,
+    pub pre_jpos: Vec<Vec<Vector3<f64>>>,
+    /// Manipulation part after augmentation and tail retargeting.
+    pub qpos: Vec<Vec<f64>>,
+    pub jpos: Vec<Vec<Vector3<f64>>>,
+    pub object_pos: Vec<Vector3<f64>>,
+    pub object_quat: Vec<UnitQuaternion<f64>>,
+    pub goal: Vector3<f64>,
+}
+
+impl EpisodeReference {
+    /// Number of pre-grasp steps.
+    pub fn pregrasp_steps(&self) -> usize {
+        self.pre_qpos.len()
+    }
+    /// Manipulation length L.
+    pub fn len(&self) -> usize {
+        self.qpos.len()
+    }
+    /// Whether the manipulation part is empty.
+    pub fn is_empty(&self) -> bool {
+        self.qpos.is_empty()
+    }
+    /// Initial object pose.
+    pub fn object_init(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(Translation3::from(self.object_pos[0]), self.object_quat[0])
+    }
+}
+
+/// Builds the episode reference: rigid motion `m` (yaw about world z, then translation) applied to
+/// the canonical reference, then the tail retargeted to `goal`.
+pub fn augment(reference: &Reference, root: Option<&RootFrame>, m: &Isometry3<f64>, goal: Vector3<f64>, tail: &TailParams) -> EpisodeReference {
+    let tq = |q: &Vec<f64>| {
+        let mut q = q.clone();
+        if let Some(r) = root {
+            r.transform(&mut q, m);
+        }
+        q
+    };
+    let tj = |j: &Vec<Vector3<f64>>| j.iter().map(|x| m.rotation * x + m.translation.vector).collect::<Vec<_>>();
+    let s = reference.start_step;
+    let pre_qpos: Vec<Vec<f64>> = reference.pre_qpos[s..].iter().map(tq).collect();
+    let pre_jpos: Vec<Vec<Vector3<f64>>> = reference.pre_jpos[s..].iter().map(tj).collect();
+    let mut qpos: Vec<Vec<f64>> = reference.qpos.iter().map(tq).collect();
+    let mut jpos: Vec<Vec<Vector3<f64>>> = reference.jpos.iter().map(tj).collect();
+    let mut object_pos: Vec<Vector3<f64>> = reference.object_pos.iter().map(|x| m.rotation * x + m.translation.vector).collect();
+    let mut object_quat: Vec<UnitQuaternion<f64>> = reference.object_quat.iter().map(|q| m.rotation * q).collect();
+
+    // Truncate at the first frame that lifted more than the threshold (keep it).
+    let z0 = object_pos[0].z;
+    if let Some(i) = object_pos.iter().position(|p| p.z - z0 > tail.lift_truncation) {
+        let keep = i + 1;
+        qpos.truncate(keep);
+        jpos.truncate(keep);
+        object_pos.truncate(keep);
+        object_quat.truncate(keep);
+    }
+    let mut goal = goal;
+    let last = *object_pos.last().unwrap();
+    if tail.goal_z_from_keyframe {
+        goal.z = last.z;
+    }
+    let last_q = qpos.last().unwrap().clone();
+    let last_j = jpos.last().unwrap().clone();
+    let last_quat = *object_quat.last().unwrap();
+    let delta = goal - last;
+    let dist = delta.norm();
+    let n = (dist / tail.waypoint_spacing).floor() as usize;
+    let push = |frac: f64, pos: Vector3<f64>, rot: UnitQuaternion<f64>, qpos: &mut Vec<Vec<f64>>, jpos: &mut Vec<Vec<Vector3<f64>>>, object_pos: &mut Vec<Vector3<f64>>, object_quat: &mut Vec<UnitQuaternion<f64>>| {
+        let _ = frac;
+        // The hand follows the object rigidly: same rotation about the object, same translation.
+        let rel = rot * last_quat.inverse();
+        let motion = Isometry3::from_parts(Translation3::from(pos - rel * last), rel);
+        let mut q = last_q.clone();
+        if let Some(r) = root {
+            r.transform(&mut q, &motion);
+        }
+        qpos.push(q);
+        jpos.push(last_j.iter().map(|x| motion * rapier3d::na::Point3::from(*x)).map(|p| p.coords).collect());
+        object_pos.push(pos);
+        object_quat.push(rot);
+    };
+    let rot_at = |frac: f64| -> UnitQuaternion<f64> {
+        match tail.mode {
+            TailMode::Relocate => last_quat,
+            TailMode::Pour { angle } => UnitQuaternion::from_axis_angle(&Vector3::y_axis(), angle * frac) * last_quat,
+            TailMode::Place { angle, .. } => UnitQuaternion::from_axis_angle(&Vector3::x_axis(), angle * frac) * last_quat,
+        }
+    };
+    for k in 1..=n {
+        let d = if dist > 0.0 { delta / dist * tail.waypoint_spacing * k as f64 } else { Vector3::zeros() };
+        let frac = (k as f64 * tail.waypoint_spacing / dist.max(1e-9)).min(1.0);
+        push(frac, last + d, rot_at(frac), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
+    }
+    push(1.0, goal, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
+    if let TailMode::Place { descent_steps, descent, .. } = tail.mode {
+        for k in 1..=descent_steps {
+            let pos = goal - Vector3::new(0.0, 0.0, descent * k as f64);
+            push(1.0, pos, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
+        }
+        goal = *object_pos.last().unwrap();
+    }
+    let _ = Rotation3::<f64>::identity();
+    EpisodeReference { pre_qpos, pre_jpos, qpos, jpos, object_pos, object_quat, goal }
+}

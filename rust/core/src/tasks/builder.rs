@@ -1,0 +1,165 @@
+//! From user-facing arguments (task name, object, trajectory, data dir...) to a ready task.
+
+use super::imitation::{ActionMode, ImitationTask, Mode, TaskConfig};
+use super::params::{RewardParams, TaskParams};
+use crate::builtin;
+use crate::error::{Result, VividexError};
+use crate::model::objects::{self, ObjectSpec};
+use crate::model::{adroit, robot::Robot};
+use crate::reference::{Reference, Trajectory};
+use crate::sim::SimConfig;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Everything needed to build a task instance (mirrors the Python `gym.make` arguments).
+#[derive(Clone, Debug)]
+pub struct EnvSpec {
+    /// `"relocate"` (pour and place inside reuse the same machinery).
+    pub task: String,
+    /// Object id or short name; `None` takes the trajectory's object (or the built-in default).
+    pub object: Option<String>,
+    /// Path to an npz, or a sequence name inside `<data_dir>/trajectories/ycb`.
+    pub trajectory: Option<String>,
+    pub data_dir: Option<PathBuf>,
+    /// gymnasium-robotics' `adroit_relocate.xml`, used when there is no data dir.
+    pub gym_adroit_xml: Option<PathBuf>,
+    pub mode: Mode,
+    pub stage: u8,
+    pub action_mode: ActionMode,
+    pub reward: RewardParams,
+    pub sim: SimConfig,
+}
+
+impl Default for EnvSpec {
+    fn default() -> Self {
+        Self {
+            task: "relocate".into(),
+            object: None,
+            trajectory: None,
+            data_dir: None,
+            gym_adroit_xml: None,
+            mode: Mode::Train,
+            stage: 0,
+            action_mode: ActionMode::Absolute,
+            reward: RewardParams::default(),
+            sim: SimConfig::default(),
+        }
+    }
+}
+
+/// Shared, immutable parts of a task (robot, object, reference) built once for many instances.
+#[derive(Clone)]
+pub struct Assets {
+    pub robot: Arc<Robot>,
+    pub object: ObjectSpec,
+    pub reference: Arc<Reference>,
+    pub config: TaskConfig,
+}
+
+/// Loads the robot: upstream hand from the data dir, else gymnasium-robotics' copy patched.
+pub fn load_robot(data_dir: Option<&Path>, gym_xml: Option<&Path>) -> Result<Robot> {
+    match (data_dir, gym_xml) {
+        (Some(d), _) => adroit::load_upstream(d),
+        (None, Some(x)) => adroit::load_from_gymnasium_robotics(x),
+        (None, None) => Err(VividexError::Value(
+            "no Adroit model: pass a data directory (VIVIDEX_DATA) or install gymnasium-robotics".into(),
+        )),
+    }
+}
+
+fn resolve_trajectory(spec: &EnvSpec, name: &str) -> Result<PathBuf> {
+    let direct = PathBuf::from(name);
+    if direct.extension().map(|e| e == "npz").unwrap_or(false) || direct.exists() {
+        return Ok(direct);
+    }
+    let Some(dir) = &spec.data_dir else {
+        return Err(VividexError::Value(format!(
+            "trajectory '{name}' is not a file and no data_dir is set to look it up in"
+        )));
+    };
+    let base = dir.join("trajectories").join("ycb");
+    let file = base.join(format!("{name}.npz"));
+    if file.exists() {
+        return Ok(file);
+    }
+    let mut known: Vec<String> = std::fs::read_dir(&base)
+        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().trim_end_matches(".npz").to_string()).collect())
+        .unwrap_or_default();
+    known.sort();
+    let shown: Vec<&str> = known.iter().take(20).map(String::as_str).collect();
+    Err(VividexError::UnknownName {
+        kind: "trajectory".into(),
+        name: name.into(),
+        known: format!("{} (and {} more in {})", shown.join(", "), known.len().saturating_sub(20), base.display()),
+    })
+}
+
+/// The first Protocol #1 sequence of an object (`shared/vividex-data/README.md`).
+pub fn default_sequence(object_id: &str) -> Option<&'static str> {
+    match object_id {
+        "006_mustard_bottle" => Some("ycb-006_mustard_bottle-20200709-subject-01-20200709_143211"),
+        "005_tomato_soup_can" => Some("ycb-005_tomato_soup_can-20200709-subject-01-20200709_142853"),
+        "004_sugar_box" => Some("ycb-004_sugar_box-20200918-subject-06-20200918_113441"),
+        "052_extra_large_clamp" => Some("ycb-052_extra_large_clamp-20200709-subject-01-20200709_152843"),
+        "025_mug" => Some("ycb-025_mug-20200709-subject-01-20200709_150949"),
+        "011_banana" => Some("ycb-011_banana-20200820-subject-03-20200820_141935"),
+        _ => None,
+    }
+}
+
+/// Builds the shared assets of a spec.
+pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
+    if spec.task != "relocate" {
+        return Err(VividexError::unknown("task", &spec.task, &["relocate"]));
+    }
+    let robot = Arc::new(load_robot(spec.data_dir.as_deref(), spec.gym_adroit_xml.as_deref())?);
+    let data = spec.data_dir.as_deref();
+    let object_id = match &spec.object {
+        Some(o) => Some(objects::resolve_object_id(o, data)?),
+        None => None,
+    };
+    let trajectory = match (&spec.trajectory, &object_id, data) {
+        (Some(t), _, _) => Some(Trajectory::load(&resolve_trajectory(spec, t)?)?),
+        (None, Some(id), Some(_)) => match default_sequence(id) {
+            Some(seq) => Some(Trajectory::load(&resolve_trajectory(spec, seq)?)?),
+            None => None,
+        },
+        (None, None, Some(_)) => Some(Trajectory::load(&resolve_trajectory(spec, default_sequence("006_mustard_bottle").unwrap())?)?),
+        _ => None,
+    };
+    let (object, reference) = match trajectory {
+        Some(t) => {
+            let id = object_id.clone().unwrap_or_else(|| t.object_name.clone());
+            let object = match data {
+                Some(d) => objects::load_from_data(d, &id)?,
+                None => objects::builtin(&id)?,
+            };
+            (object, Reference::from_trajectory(&t))
+        }
+        None => {
+            let id = object_id.unwrap_or_else(|| "006_mustard_bottle".into());
+            let object = match data {
+                Some(d) => objects::load_from_data(d, &id)?,
+                None => objects::builtin(&id)?,
+            };
+            let t = builtin::default_reference(&robot, &object)?;
+            (object, Reference::from_trajectory(&t))
+        }
+    };
+    let config = TaskConfig {
+        params: TaskParams::relocate(),
+        reward: spec.reward.clone(),
+        mode: spec.mode,
+        stage: spec.stage,
+        action_mode: spec.action_mode,
+        sim: spec.sim.clone(),
+    };
+    Ok(Assets { robot, object, reference: Arc::new(reference), config })
+}
+
+impl Assets {
+    /// A new task instance seeded with `seed`.
+    pub fn instantiate(&self, seed: u64) -> Result<ImitationTask> {
+        ImitationTask::new(self.robot.clone(), self.object.clone(), self.reference.clone(), self.config.clone(), seed)
+    }
+}

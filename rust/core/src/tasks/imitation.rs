@@ -1,0 +1,612 @@
+//! The trajectory-guided imitation task shared by relocate, pour and place inside ([MJ] ObjectMimic).
+//!
+//! Lifecycle, kept apart as in ManiSkill: [`ImitationTask::reset`] (episode initialisation and
+//! augmentation) -> [`ImitationTask::step`] (action -> servo targets -> physics) ->
+//! [`ImitationTask::evaluate`] (errors, contacts, success) -> [`compute_reward`] (reads only the
+//! evaluation) -> [`ImitationTask::observation`].
+
+use super::params::{RewardParams, TaskParams, DEFAULT_RESIDUAL_SCALE};
+use crate::error::{Result, VividexError};
+use crate::math::rot_z;
+use crate::model::adroit;
+use crate::model::objects::ObjectSpec;
+use crate::model::robot::Robot;
+use crate::reference::augment::{augment, EpisodeReference, RootFrame};
+use crate::reference::trajectory::Reference;
+use crate::sim::{Scene, SimConfig, Snapshot};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::na::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use std::sync::Arc;
+
+/// Train mode terminates early as upstream; test mode runs the fixed horizon.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    Train,
+    Test,
+}
+
+/// How actions map to servo targets.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ActionMode {
+    /// Upstream: a in [-1, 1] maps linearly onto each actuator's control range.
+    Absolute,
+    /// target = reference target + a * scale * half range (clipped to the control range).
+    Residual { scale: f64 },
+}
+
+impl ActionMode {
+    /// Parses `"absolute"` or `"residual"`.
+    pub fn parse(name: &str, scale: Option<f64>) -> Result<Self> {
+        match name {
+            "absolute" => Ok(ActionMode::Absolute),
+            "residual" => Ok(ActionMode::Residual { scale: scale.unwrap_or(DEFAULT_RESIDUAL_SCALE) }),
+            other => Err(VividexError::unknown("action_mode", other, &["absolute", "residual"])),
+        }
+    }
+}
+
+/// Stage of the episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    PreGrasp = 0,
+    Manipulation = 1,
+    /// After imitation success: hold the last reference frame.
+    Hold = 2,
+}
+
+/// Configuration of a task instance.
+#[derive(Clone, Debug)]
+pub struct TaskConfig {
+    pub params: TaskParams,
+    pub reward: RewardParams,
+    pub mode: Mode,
+    /// Augmentation stage 0, 1 or 2 (curriculum).
+    pub stage: u8,
+    pub action_mode: ActionMode,
+    pub sim: SimConfig,
+}
+
+/// The reward and its terms (they sum to `total`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RewardTerms {
+    pub pregrasp: f64,
+    pub contact: f64,
+    pub object: f64,
+    pub lift: f64,
+    pub hand: f64,
+    pub total: f64,
+}
+
+/// Everything [`compute_reward`] and the info dict need, measured after a step.
+#[derive(Clone, Debug, Default)]
+pub struct Evaluation {
+    pub stage: u8,
+    /// Reference index used for this step (pre-grasp window index, or manipulation index).
+    pub ref_index: usize,
+    pub pregrasp_error: f64,
+    pub pregrasp_success: bool,
+    pub object_pos: Vector3<f64>,
+    pub object_com: Vector3<f64>,
+    pub object_quat: UnitQuaternion<f64>,
+    pub object_error: f64,
+    pub orientation_error: f64,
+    pub hand_error: f64,
+    pub fingertip_contacts: [bool; 5],
+    pub robot_object_contact: bool,
+    pub object_table_contact: bool,
+    pub lifted: bool,
+    pub ref_lifted: bool,
+    pub goal_distance: f64,
+}
+
+/// Episode metrics (spec section 7), over the manipulation frames of the episode.
+#[derive(Clone, Debug, Default)]
+pub struct EpisodeMetrics {
+    pub sr10: f64,
+    pub sr5: f64,
+    pub sr3: f64,
+    pub final_goal_distance: f64,
+    pub e_o: f64,
+    pub e_h: f64,
+    pub sr_o: f64,
+    pub sr_h: f64,
+    pub max_lift: f64,
+    pub pregrasp_error: f64,
+    pub pregrasp_success: bool,
+}
+
+/// Result of one step.
+#[derive(Clone, Debug)]
+pub struct StepResult {
+    pub reward: RewardTerms,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub eval: Evaluation,
+}
+
+#[derive(Clone, Debug, Default)]
+struct EpisodeState {
+    t: usize,
+    pregrasp_success: bool,
+    pregrasp_error: f64,
+    imitation_success: bool,
+    object_com_z0: f64,
+    object_init: Isometry3<f64>,
+    object_errors: Vec<f64>,
+    hand_errors: Vec<f64>,
+    max_lift: f64,
+    done: bool,
+}
+
+/// Cached body indices of the Adroit hand.
+#[derive(Clone, Debug)]
+struct HandIndex {
+    jpos: [usize; 6],
+    distal: [usize; 5],
+    points: Vec<usize>,
+    grasp_site: (usize, Vector3<f64>),
+    tip_sites: [(usize, Vector3<f64>); 5],
+}
+
+fn hand_index(robot: &Robot) -> Result<HandIndex> {
+    let idx = |n: &str| robot.body_index(n).ok_or_else(|| VividexError::Value(format!("robot has no body '{n}'")));
+    let mut jpos = [0; 6];
+    for (k, n) in adroit::JPOS_BODIES.iter().enumerate() {
+        jpos[k] = idx(n)?;
+    }
+    let mut distal = [0; 5];
+    for (k, n) in ["thdistal", "ffdistal", "mfdistal", "rfdistal", "lfdistal"].iter().enumerate() {
+        distal[k] = idx(n)?;
+    }
+    let points: Vec<usize> = robot.bodies.iter().enumerate().filter(|(_, b)| b.name.ends_with("_point")).map(|(i, _)| i).collect();
+    let site = |body: &str, site: &str, fallback: [f64; 3]| -> Result<(usize, Vector3<f64>)> {
+        let b = idx(body)?;
+        let p = robot.bodies[b].sites.iter().find(|(n, _)| n == site).map(|(_, p)| *p).unwrap_or(Vector3::from(fallback));
+        Ok((b, p))
+    };
+    Ok(HandIndex {
+        jpos,
+        distal,
+        points,
+        grasp_site: site("palm", "S_grasp", [0.007, -0.05, 0.07])?,
+        tip_sites: [
+            site("thdistal", "S_thtip", [0.0, 0.0, 0.0275])?,
+            site("ffdistal", "S_fftip", [0.0, 0.0, 0.026])?,
+            site("mfdistal", "S_mftip", [0.0, 0.0, 0.026])?,
+            site("rfdistal", "S_rftip", [0.0, 0.0, 0.026])?,
+            site("lfdistal", "S_lftip", [0.0, 0.0, 0.026])?,
+        ],
+    })
+}
+
+/// One environment instance.
+pub struct ImitationTask {
+    pub config: TaskConfig,
+    pub scene: Scene,
+    pub reference: Arc<Reference>,
+    pub episode: EpisodeReference,
+    root: RootFrame,
+    hand: HandIndex,
+    initial: Snapshot,
+    rng: ChaCha8Rng,
+    state: EpisodeState,
+    last_eval: Evaluation,
+}
+
+/// Size of the state observation (spec section 3: 346 for relocate).
+pub fn observation_size(robot_dof: usize, points: usize) -> usize {
+    let bodies = points + 1;
+    (robot_dof + 6) + bodies * 3 + bodies * 4 + (robot_dof + 6) + bodies * 6 + 21 + 3 + 15 + 3 + 3 + 8
+}
+
+impl ImitationTask {
+    /// Builds the scene and the task.
+    pub fn new(robot: Arc<Robot>, object: ObjectSpec, reference: Arc<Reference>, config: TaskConfig, seed: u64) -> Result<Self> {
+        if config.stage > 2 {
+            return Err(VividexError::Value(format!("stage must be 0, 1 or 2, got {}", config.stage)));
+        }
+        let expected = robot.dof();
+        if let Some(q) = reference.qpos.first() {
+            if q.len() != expected {
+                return Err(VividexError::format(
+                    &reference.source,
+                    format!("key 'robot_qpos' has {} joints per frame, the robot has {expected}", q.len()),
+                ));
+            }
+        }
+        let hand = hand_index(&robot)?;
+        let root = RootFrame { base: robot.base * crate::model::robot::body_local(&robot.bodies[0]) };
+        let scene = Scene::new(robot, Some(object), config.sim.clone())?;
+        let initial = scene.snapshot();
+        let mut task = ImitationTask {
+            episode: augment(&reference, Some(&root), &Isometry3::identity(), Vector3::new(0.0, 0.0, 0.2), &config.params.tail),
+            config,
+            scene,
+            reference,
+            root,
+            hand,
+            initial,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            state: EpisodeState::default(),
+            last_eval: Evaluation::default(),
+        };
+        task.reset(Some(seed));
+        Ok(task)
+    }
+
+    /// Number of actions.
+    pub fn action_size(&self) -> usize {
+        self.scene.robot.actuators.len()
+    }
+
+    /// Size of [`Self::observation`].
+    pub fn observation_size(&self) -> usize {
+        observation_size(self.scene.robot.dof(), self.hand.points.len())
+    }
+
+    /// Starts an episode. `seed` re-seeds the episode generator (as gymnasium's `reset(seed=...)`).
+    pub fn reset(&mut self, seed: Option<u64>) -> Vec<f32> {
+        if let Some(s) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(s);
+        }
+        let p = &self.config.params;
+        // Augmentation draws, always in the same order whatever the stage (stable streams).
+        let yaw_u: f64 = self.rng.gen_range(-1.0..=1.0);
+        let y_u: f64 = self.rng.gen_range(-1.0..=1.0);
+        let goal = Vector3::new(
+            self.rng.gen_range(p.goal_x.0..=p.goal_x.1),
+            self.rng.gen_range(p.goal_y.0..=p.goal_y.1),
+            self.rng.gen_range(p.goal_z.0..=p.goal_z.1),
+        );
+        let stage = self.config.stage;
+        let yaw = if stage >= 1 { yaw_u * p.yaw_range } else { 0.0 };
+        let y = if stage >= 2 { y_u * p.y_range } else { 0.0 };
+        let motion = Isometry3::from_parts(Translation3::new(p.init_x, y, 0.0), rot_z(yaw));
+        self.episode = augment(&self.reference, Some(&self.root), &motion, goal, &p.tail);
+
+        self.scene.restore(&self.initial);
+        let q0 = vec![0.0; self.scene.robot.dof()];
+        self.scene.set_qpos(&q0).expect("zero qpos has the robot's size");
+        let ctrl = self.scene.ctrl_for_qpos(&q0);
+        self.scene.set_ctrl(&ctrl).expect("ctrl of the robot's size");
+        let init = self.episode.object_init();
+        self.scene.set_object_pose(&init);
+        self.state = EpisodeState {
+            object_com_z0: self.scene.object_com().unwrap().z,
+            object_init: init,
+            ..Default::default()
+        };
+        self.last_eval = self.evaluate();
+        self.observation()
+    }
+
+    /// Servo targets that replay the reference at episode step `t` (before the step).
+    pub fn reference_ctrl(&self, t: usize) -> Vec<f64> {
+        let q = self.reference_qpos(t);
+        self.scene.ctrl_for_qpos(q)
+    }
+
+    fn reference_qpos(&self, t: usize) -> &Vec<f64> {
+        let p = self.episode.pregrasp_steps();
+        if t < p {
+            &self.episode.pre_qpos[t]
+        } else {
+            let j = (t - p + 1).min(self.episode.len() - 1);
+            &self.episode.qpos[j]
+        }
+    }
+
+    /// Maps servo targets to the action that produces them in the current action mode at step `t`.
+    pub fn action_for_ctrl(&self, ctrl: &[f64], t: usize) -> Vec<f64> {
+        let acts = &self.scene.robot.actuators;
+        match self.config.action_mode {
+            ActionMode::Absolute => acts
+                .iter()
+                .zip(ctrl)
+                .map(|(a, c)| {
+                    let (lo, hi) = a.ctrlrange;
+                    ((c - 0.5 * (lo + hi)) / (0.5 * (hi - lo))).clamp(-1.0, 1.0)
+                })
+                .collect(),
+            ActionMode::Residual { scale } => {
+                let base = self.reference_ctrl(t);
+                acts.iter()
+                    .zip(ctrl)
+                    .zip(base)
+                    .map(|((a, c), b)| ((c - b) / (scale * 0.5 * (a.ctrlrange.1 - a.ctrlrange.0))).clamp(-1.0, 1.0))
+                    .collect()
+            }
+        }
+    }
+
+    /// The actions that replay this episode's (augmented) reference, one per step of the horizon.
+    pub fn reference_actions(&self) -> Vec<Vec<f64>> {
+        (0..self.config.params.horizon).map(|t| self.action_for_ctrl(&self.reference_ctrl(t), t)).collect()
+    }
+
+    fn ctrl_for_action(&self, action: &[f64]) -> Vec<f64> {
+        let acts = &self.scene.robot.actuators;
+        match self.config.action_mode {
+            ActionMode::Absolute => acts
+                .iter()
+                .zip(action)
+                .map(|(a, x)| {
+                    let (lo, hi) = a.ctrlrange;
+                    0.5 * (lo + hi) + x.clamp(-1.0, 1.0) * 0.5 * (hi - lo)
+                })
+                .collect(),
+            ActionMode::Residual { scale } => {
+                let base = self.reference_ctrl(self.state.t);
+                acts.iter()
+                    .zip(action)
+                    .zip(base)
+                    .map(|((a, x), b)| b + x.clamp(-1.0, 1.0) * scale * 0.5 * (a.ctrlrange.1 - a.ctrlrange.0))
+                    .collect()
+            }
+        }
+    }
+
+    /// Validates an action (shape and finiteness).
+    pub fn check_action(&self, action: &[f64]) -> Result<()> {
+        let n = self.action_size();
+        if action.len() != n {
+            return Err(VividexError::Value(format!("action must have shape ({n},), got ({},)", action.len())));
+        }
+        if let Some(i) = action.iter().position(|x| !x.is_finite()) {
+            return Err(VividexError::Value(format!("action[{i}] is not finite ({})", action[i])));
+        }
+        Ok(())
+    }
+
+    /// Applies an action for one control step.
+    pub fn step(&mut self, action: &[f64]) -> Result<StepResult> {
+        self.check_action(action)?;
+        let ctrl = self.ctrl_for_action(action);
+        self.scene.set_ctrl(&ctrl)?;
+        self.scene.step();
+        self.state.t += 1;
+        let eval = self.evaluate();
+        let reward = compute_reward(&eval, &self.config.reward);
+        let (terminated, truncated) = self.advance(&eval);
+        self.last_eval = eval.clone();
+        Ok(StepResult { reward, terminated, truncated, eval })
+    }
+
+    /// Stage bookkeeping and termination after a step (upstream's `get_termination`).
+    fn advance(&mut self, eval: &Evaluation) -> (bool, bool) {
+        let r = &self.config.reward;
+        let train = self.config.mode == Mode::Train;
+        let p = self.episode.pregrasp_steps();
+        let l = self.episode.len();
+        let t = self.state.t;
+        let mut terminated = false;
+        if eval.stage == Stage::PreGrasp as u8 {
+            if train && eval.robot_object_contact {
+                terminated = true;
+            }
+            if t == p {
+                self.state.pregrasp_error = eval.pregrasp_error;
+                self.state.pregrasp_success = eval.pregrasp_error < r.pregrasp_success_err;
+                if train && !self.state.pregrasp_success {
+                    terminated = true;
+                }
+            }
+        } else {
+            self.state.object_errors.push(eval.object_error);
+            self.state.hand_errors.push(eval.hand_error);
+            let lift = eval.object_pos.z - self.episode.object_pos[0].z;
+            self.state.max_lift = self.state.max_lift.max(lift);
+            if eval.stage == Stage::Manipulation as u8 {
+                if train && eval.object_error >= r.object_termination_err {
+                    terminated = true;
+                }
+                if t + 1 >= p + l {
+                    let ok = eval.robot_object_contact && eval.object_error <= r.imitation_success_err;
+                    self.state.imitation_success = ok;
+                    if train && !ok {
+                        terminated = true;
+                    }
+                }
+            } else if train && !eval.robot_object_contact {
+                terminated = true;
+            }
+        }
+        let truncated = !terminated && t >= self.config.params.horizon;
+        self.state.done = terminated || truncated;
+        (terminated, truncated)
+    }
+
+    /// Measures the scene against the reference (no side effects).
+    pub fn evaluate(&self) -> Evaluation {
+        let t = self.state.t;
+        let p = self.episode.pregrasp_steps();
+        let l = self.episode.len();
+        let poses: Vec<Isometry3<f64>> = self.hand.jpos.iter().map(|&b| self.scene.body_pose(b)).collect();
+        let pos = |k: usize| poses[k].translation.vector;
+        let obj = self.scene.object_pose().unwrap();
+        let com = self.scene.object_com().unwrap();
+        let object_pos = obj.translation.vector;
+        // Steps 1..=P compare the hand with the pre-grasp window; later steps follow the manipulation
+        // reference (index t - P), frozen on its last frame after imitation success.
+        let stage = if t <= p {
+            Stage::PreGrasp
+        } else if self.state.imitation_success {
+            Stage::Hold
+        } else {
+            Stage::Manipulation
+        };
+        let mut e = Evaluation {
+            stage: stage as u8,
+            object_pos,
+            object_com: com,
+            object_quat: obj.rotation,
+            ..Default::default()
+        };
+        for (k, &b) in self.hand.distal.iter().enumerate() {
+            e.fingertip_contacts[k] = self.scene.body_touches_object(b);
+        }
+        e.robot_object_contact = self.scene.robot_touches_object();
+        e.object_table_contact = self.scene.object_touches_table();
+        e.goal_distance = (object_pos - self.episode.goal).norm();
+        match stage {
+            Stage::PreGrasp => {
+                let k = t.saturating_sub(1).min(p - 1);
+                e.ref_index = k;
+                let refs = &self.episode.pre_jpos[k];
+                e.pregrasp_error = (0..6).map(|i| (pos(i) - refs[i]).norm()).sum::<f64>() / 6.0;
+                e.pregrasp_success = self.state.pregrasp_success;
+                // Object error against the first manipulation frame (for the info dict).
+                e.object_error = (object_pos - self.episode.object_pos[0]).norm();
+            }
+            _ => {
+                let j = (t - p).min(l - 1);
+                e.ref_index = j;
+                let ref_pos = self.episode.object_pos[j];
+                e.object_error = (object_pos - ref_pos).norm();
+                e.orientation_error = obj.rotation.angle_to(&self.episode.object_quat[j]);
+                let refs = &self.episode.jpos[j];
+                e.hand_error = (1..6).map(|i| (pos(i) - refs[i]).norm()).sum::<f64>() / 5.0;
+                e.pregrasp_success = self.state.pregrasp_success;
+                e.pregrasp_error = self.state.pregrasp_error;
+                let z0 = self.episode.object_pos[0].z;
+                e.ref_lifted = ref_pos.z >= z0 + self.config.reward.lift_threshold;
+            }
+        }
+        e.lifted = com.z >= self.state.object_com_z0 + self.config.reward.lift_threshold && !e.object_table_contact;
+        e
+    }
+
+    /// Episode metrics so far (spec section 7).
+    pub fn metrics(&self) -> EpisodeMetrics {
+        let d = self.last_eval.goal_distance;
+        let radii = self.config.params.success_radii;
+        let n = self.state.object_errors.len().max(1) as f64;
+        let mean = |v: &[f64]| if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+        EpisodeMetrics {
+            sr10: (d < radii[0]) as u8 as f64,
+            sr5: (d < radii[1]) as u8 as f64,
+            sr3: (d < radii[2]) as u8 as f64,
+            final_goal_distance: d,
+            e_o: mean(&self.state.object_errors),
+            e_h: mean(&self.state.hand_errors),
+            sr_o: self.state.object_errors.iter().filter(|&&x| x <= self.config.params.eval_object_radius).count() as f64 / n,
+            sr_h: self.state.hand_errors.iter().filter(|&&x| x <= self.config.params.eval_hand_radius).count() as f64 / n,
+            max_lift: self.state.max_lift,
+            pregrasp_error: self.state.pregrasp_error,
+            pregrasp_success: self.state.pregrasp_success,
+        }
+    }
+
+    /// Current episode step.
+    pub fn t(&self) -> usize {
+        self.state.t
+    }
+
+    /// The last evaluation.
+    pub fn last_evaluation(&self) -> &Evaluation {
+        &self.last_eval
+    }
+
+    /// The upstream state observation (spec section 3), float32.
+    pub fn observation(&self) -> Vec<f32> {
+        let scene = &self.scene;
+        let mut o: Vec<f64> = Vec::with_capacity(self.observation_size());
+        let obj = scene.object_pose().unwrap();
+        let com = scene.object_com().unwrap();
+        let init = &self.state.object_init;
+        // qpos: hand joints, object pose relative to the episode start (translation, rotation vector).
+        o.extend(scene.qpos());
+        o.extend((obj.translation.vector - init.translation.vector).iter());
+        o.extend((obj.rotation * init.rotation.inverse()).scaled_axis().iter());
+        // positions of the *_point bodies and the object COM.
+        let poses: Vec<Isometry3<f64>> = self.hand.points.iter().map(|&b| scene.body_pose(b)).collect();
+        for p in &poses {
+            o.extend(p.translation.vector.iter());
+        }
+        o.extend(com.iter());
+        // their quaternions (wxyz).
+        for p in &poses {
+            let q = p.rotation;
+            o.extend([q.w, q.i, q.j, q.k]);
+        }
+        o.extend([obj.rotation.w, obj.rotation.i, obj.rotation.j, obj.rotation.k]);
+        // qvel.
+        o.extend(scene.qvel());
+        let (ov, ow) = scene.object_velocity().unwrap();
+        o.extend(ov.iter());
+        o.extend(ow.iter());
+        // 6-D velocities of those bodies.
+        for &b in &self.hand.points {
+            let (lin, ang) = scene.body_velocity(b);
+            o.extend(lin.iter());
+            o.extend(ang.iter());
+        }
+        o.extend(ov.iter());
+        o.extend(ow.iter());
+        // Future reference object poses at +1, +5, +10 (quat wxyz, pos).
+        let (j, phase) = self.reference_phase();
+        let l = self.episode.len();
+        for dt in [1, 5, 10] {
+            let k = (j + dt).min(l - 1);
+            let q = self.episode.object_quat[k];
+            o.extend([q.w, q.i, q.j, q.k]);
+            o.extend(self.episode.object_pos[k].iter());
+        }
+        let site = |(b, p): (usize, Vector3<f64>)| (scene.body_pose(b) * Point3::from(p)).coords;
+        let grasp = site(self.hand.grasp_site);
+        o.extend((grasp - com).iter());
+        for s in self.hand.tip_sites {
+            o.extend((site(s) - com).iter());
+        }
+        let goal = self.episode.goal;
+        o.extend((grasp - goal).iter());
+        o.extend((com - goal).iter());
+        for f in [1.0, 4.0, 6.0, 8.0] {
+            o.push((f * phase).sin());
+        }
+        for f in [1.0, 4.0, 6.0, 8.0] {
+            o.push((f * phase).cos());
+        }
+        o.into_iter().map(|x| x as f32).collect()
+    }
+
+    /// (manipulation reference index, phase t = index / L; 0 in pre-grasp).
+    fn reference_phase(&self) -> (usize, f64) {
+        let p = self.episode.pregrasp_steps();
+        let t = self.state.t;
+        if t < p {
+            (0, 0.0)
+        } else {
+            let j = (t - p).min(self.episode.len() - 1);
+            (j, j as f64 / self.episode.len() as f64)
+        }
+    }
+
+    /// Robot proprioception (qpos, qvel): the `agent_pos` of point-cloud observations.
+    pub fn proprioception(&self) -> Vec<f32> {
+        self.scene.qpos().into_iter().chain(self.scene.qvel()).map(|x| x as f32).collect()
+    }
+}
+
+/// The trajectory-guided reward ([P] Eq. 2-4, [MJ] rewards.py ObjectMimic), from an evaluation.
+pub fn compute_reward(e: &Evaluation, r: &RewardParams) -> RewardTerms {
+    let mut t = RewardTerms::default();
+    if e.stage == Stage::PreGrasp as u8 {
+        if r.use_pregrasp_hand_reward {
+            t.pregrasp = r.pregrasp_scale * (-r.hand_err_scale * e.pregrasp_error).exp();
+        }
+    } else if e.robot_object_contact || !r.gate_on_contact {
+        let n = e.fingertip_contacts.iter().filter(|&&c| c).count() as f64;
+        t.contact = (r.contact_weight * n).min(5.0 * r.contact_weight);
+        t.object = r.object_weight
+            * (-r.object_err_scale * (e.object_error + r.orientation_weight * e.orientation_error / std::f64::consts::PI)).exp();
+        t.lift = if e.ref_lifted && e.lifted { r.lift_bonus } else { 0.0 };
+        let gate = !r.gate_hand_term || e.object_error < r.hand_gate_radius;
+        if r.use_manipulation_hand_reward && gate {
+            t.hand = r.hand_weight * (-r.hand_err_scale * e.hand_error).exp();
+        }
+    }
+    t.total = t.pregrasp + t.contact + t.object + t.lift + t.hand;
+    t
+}

@@ -1,0 +1,7 @@
+//! Tasks: the trajectory-guided imitation task and its per-task constants.
+
+pub mod builder;
+pub mod imitation;
+pub mod params;
+
+pub use imitation::{ActionMode, ImitationTask, Mode, TaskConfig};

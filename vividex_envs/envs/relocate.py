@@ -1,0 +1,277 @@
+"""ViViDex-Relocate-v0: move a YCB object to a goal with the Adroit hand, guided by a human video."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from vividex_envs import _vividex
+from vividex_envs.paths import gymnasium_robotics_adroit_xml, resolve_data_dir
+
+#: Slices of the 346-D state observation (spec section 3), in order: (name, size).
+OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("hand_qpos", 30),
+    ("object_qpos", 6),
+    ("point_positions", 48),
+    ("object_com", 3),
+    ("point_quaternions", 64),
+    ("object_quaternion", 4),
+    ("hand_qvel", 30),
+    ("object_qvel", 6),
+    ("point_velocities", 96),
+    ("object_velocity", 6),
+    ("future_object_poses", 21),
+    ("grasp_minus_object", 3),
+    ("fingertips_minus_object", 15),
+    ("grasp_minus_goal", 3),
+    ("object_minus_goal", 3),
+    ("phase_sin", 4),
+    ("phase_cos", 4),
+)
+
+
+def observation_slices() -> dict[str, slice]:
+    """Name -> slice of the state observation."""
+    out, start = {}, 0
+    for name, size in OBSERVATION_LAYOUT:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+def env_kwargs(
+    object: str | None,
+    trajectory: str | os.PathLike | None,
+    data_dir: str | os.PathLike | None,
+    mode: str,
+    stage: int | None,
+    action_mode: str,
+    residual_scale: float | None,
+    reward: dict[str, Any] | None,
+    sim: dict[str, Any] | None,
+) -> dict[str, Any]:
+    """Keyword arguments of the Rust task, with paths resolved and defaults applied."""
+    if mode not in ("train", "test"):
+        raise ValueError(f"mode must be 'train' or 'test', got {mode!r}")
+    if stage is None:
+        stage = 2 if mode == "test" else 0
+    if stage not in (0, 1, 2):
+        raise ValueError(f"stage must be 0, 1 or 2, got {stage!r}")
+    data = resolve_data_dir(data_dir)
+    gym_xml = gymnasium_robotics_adroit_xml()
+    if data is None and gym_xml is None:
+        raise FileNotFoundError(
+            "no Adroit hand model: install gymnasium-robotics or pass data_dir / set VIVIDEX_DATA"
+        )
+    return dict(
+        task="relocate",
+        object=object,
+        trajectory=None if trajectory is None else os.fspath(trajectory),
+        data_dir=None if data is None else str(data),
+        gym_adroit_xml=None if gym_xml is None else str(gym_xml),
+        mode=mode,
+        stage=int(stage),
+        action_mode=action_mode,
+        residual_scale=residual_scale,
+        reward=reward,
+        sim=sim,
+    )
+
+
+class RelocateEnv(gym.Env):
+    """Relocate an object to a goal position with the 30-DoF Adroit hand, imitating a reference.
+
+    ## Description
+    The relocate task of ViViDex (Chen et al., "ViViDex: Learning Vision-based Dexterous Manipulation
+    from Human Videos", ICRA 2025, https://zerchen.github.io/projects/vividex.html). A reference
+    trajectory retargeted from a DexYCB video guides the hand: a pre-grasp stage rewards matching the
+    reference hand keypoints, then a manipulation stage rewards following the object reference, whose
+    tail is bent toward a random goal. Physics runs in Rust on rapier3d.
+
+    ## Action Space
+    `Box(-1, 1, (30,), float32)`. With `action_mode="absolute"` (upstream) action `i` maps linearly
+    onto actuator `i`'s control range as an absolute joint position target. With
+    `action_mode="residual"` the target is the current reference target plus
+    `action * residual_scale * half range` (clipped to the range).
+
+    | Num | Actuator | Joint | Control range | Unit |
+    |-----|----------|-------|---------------|------|
+    | 0-2 | A_ARTx, A_ARTy, A_ARTz | forearm slides (ARTx = world -x, ARTy = world +z, ARTz = world +y) | [-0.25, 0.25], [-0.2, 0.2], [-0.3, 0.5] | m |
+    | 3-5 | A_ARRx, A_ARRy, A_ARRz | forearm hinges | [-1.75, 1.75], [-1.75, 1.75], [-2.5, 2.5] | rad |
+    | 6-7 | A_WRJ1, A_WRJ0 | wrist | [-0.524, 0.175], [-0.79, 0.61] | rad |
+    | 8-11 | A_FFJ3..A_FFJ0 | index finger | [-0.44, 0.44], [0, 1.6] x 3 | rad |
+    | 12-15 | A_MFJ3..A_MFJ0 | middle finger | same as index | rad |
+    | 16-19 | A_RFJ3..A_RFJ0 | ring finger | same as index | rad |
+    | 20-24 | A_LFJ4..A_LFJ0 | little finger | [0, 0.7], [-0.44, 0.44], [0, 1.6] x 3 | rad |
+    | 25-29 | A_THJ4..A_THJ0 | thumb | [-1, 1], [0, 1.3], [-0.26, 0.26], [-0.52, 0.52], [-1.571, 0] | rad |
+
+    Servos: kp 175 (root slides), 150 (root hinges), 5 (wrist), 1 (fingers); gravity compensated.
+
+    ## Observation Space
+    `Box(-inf, inf, (346,), float32)`, the upstream state vector (no normalisation):
+
+    | Slice | Size | Observation |
+    |-------|------|-------------|
+    | 0:30 | 30 | hand joint positions |
+    | 30:36 | 6 | object position and rotation vector relative to the episode start |
+    | 36:84 | 48 | world positions of the 16 `*_point` bodies (wrist, knuckles, middles, distals) |
+    | 84:87 | 3 | object centre of mass |
+    | 87:151 | 64 | quaternions (wxyz) of the 16 point bodies |
+    | 151:155 | 4 | object quaternion (wxyz) |
+    | 155:185 | 30 | hand joint velocities |
+    | 185:191 | 6 | object linear and angular velocity |
+    | 191:287 | 96 | linear and angular velocities of the 16 point bodies |
+    | 287:293 | 6 | object linear and angular velocity |
+    | 293:314 | 21 | reference object pose (quat wxyz, position) 1, 5 and 10 steps ahead |
+    | 314:317 | 3 | grasp site - object COM |
+    | 317:332 | 15 | 5 fingertip sites (thumb, index, middle, ring, little) - object COM |
+    | 332:335 | 3 | grasp site - goal |
+    | 335:338 | 3 | object COM - goal |
+    | 338:346 | 8 | sin and cos of (1, 4, 6, 8) x reference phase (0 during pre-grasp) |
+
+    `OBSERVATION_LAYOUT` and `observation_slices()` give the same table programmatically.
+
+    ## Rewards
+    Pre-grasp steps: `10 exp(-10 e)`, `e` = mean distance of palm and 5 fingertips to the reference.
+    Manipulation steps (0 when no hand geom touches the object, `gate_on_contact`):
+
+    | Term (info key) | Value |
+    |-----------------|-------|
+    | `reward_contact` | 0.5 x number of distal finger links touching the object (lambda3) |
+    | `reward_object` | 10 exp(-50 (pos error + 0.1 angle error / pi)) (lambda2, alpha1, alpha2) |
+    | `reward_lift` | 2.5 when object and reference are both 2 cm above their start and the object is off the table |
+    | `reward_hand` | 4 exp(-10 mean fingertip error), only while the object error is < 1 cm (`gate_hand_term`) |
+    | `reward_pregrasp` | the pre-grasp reward above |
+
+    The terms sum to the reward. `reward={...}` overrides: `gate_on_contact`, `gate_hand_term`,
+    `use_pregrasp_hand_reward`, `use_manipulation_hand_reward` (the paper's Table I ablations),
+    weights `hand_weight`, `object_weight`, `contact_weight`, `lift_bonus`, `pregrasp_scale`.
+
+    ## Starting State
+    Hand at qpos = 0 (forearm at (0, -0.7, 0.2)); object at the reference's first manipulation pose
+    after augmentation. Object pose errors compare the body origin with the reference origin
+    (upstream compared the COM with the origin, a bias of up to 4 mm).
+
+    ## Randomizations (per reset, seeded)
+    Stage 0: object at x = -0.0625, y = 0; stage 1: plus yaw U(-pi/12, pi/12); stage 2: plus
+    y U(-0.0375, 0.0375). Goal: x U(-0.3, 0.1), y U(-0.15, 0.15), z U(0.15, 0.25). The reference is
+    rotated and translated with the object (hand keypoints and root joints consistently), truncated
+    where it lifted 10 cm, then extended by 2 cm waypoints to the goal.
+
+    ## Success Conditions
+    Final object-goal distance below 10 / 5 / 3 cm (SR10 / SR5 / SR3), reported in
+    `info["episode_metrics"]` at the end of an episode with E_o, E_h, SR_o, SR_h (spec section 7).
+
+    ## Episode End
+    `mode="train"`: terminated on hand-object contact or failure during pre-grasp, object error
+    >= 25 cm or imitation failure during manipulation, lost contact after imitation success;
+    truncated after 60 steps. `mode="test"`: only truncation after 60 steps.
+
+    ## Arguments
+    | Argument | Default | Meaning |
+    |----------|---------|---------|
+    | `object` | from the trajectory | YCB id (`006_mustard_bottle`) or short name (`mustard_bottle`) |
+    | `trajectory` | first Protocol #1 sequence of the object | npz path, or a sequence name in `<data_dir>/trajectories/ycb` |
+    | `data_dir` | `$VIVIDEX_DATA`, else built-in | a directory in the object_sim layout |
+    | `mode` | `"train"` | `"train"` (early termination) or `"test"` (fixed length) |
+    | `stage` | 0 in train, 2 in test | augmentation stage |
+    | `action_mode` | `"absolute"` | `"absolute"` (upstream) or `"residual"` |
+    | `residual_scale` | 0.1 | bound of residual actions, fraction of each half range |
+    | `reward` | upstream | dict of reward options (see Rewards) |
+    | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, ... |
+    | `render_mode` | `None` | rendering is not available yet |
+
+    Without data, the built-in stand-in objects (mustard bottle, tomato soup can, sugar box, large
+    clamp, mug, banana) and a built-in scripted reference are used, and the hand is
+    gymnasium-robotics' Adroit with the upstream differences applied.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": [], "render_fps": 40}
+
+    def __init__(
+        self,
+        object: str | None = None,
+        trajectory: str | os.PathLike | None = None,
+        data_dir: str | os.PathLike | None = None,
+        mode: str = "train",
+        stage: int | None = None,
+        action_mode: str = "absolute",
+        residual_scale: float | None = None,
+        reward: dict[str, Any] | None = None,
+        sim: dict[str, Any] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported yet; use None")
+        self.render_mode = render_mode
+        self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim)
+        self._task = _vividex.TaskEnv(**self._kwargs, seed=0)
+        n_act, n_obs = self._task.action_size, self._task.observation_size
+        self.action_space = spaces.Box(-1.0, 1.0, (n_act,), np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
+        self.horizon = self._task.horizon
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self._task.control_dt))}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options and "stage" in options:
+            self._task.set_stage(int(options["stage"]))
+        # The Rust task has its own seeded generator; gymnasium's np_random seeds it on demand.
+        task_seed = seed if seed is not None else None
+        obs, info = self._task.reset(task_seed)
+        return obs, info
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or inf at indices {np.flatnonzero(~np.isfinite(a)).tolist()}")
+        obs, reward, terminated, truncated, info = self._task.step(a)
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def reference_actions(self) -> np.ndarray:
+        """Actions (horizon, 30) that replay this episode's augmented reference in the current action mode."""
+        return self._task.reference_actions()
+
+    def episode_reference(self) -> dict[str, Any]:
+        """The episode's augmented manipulation reference (object poses, qpos) and goal."""
+        return self._task.episode_reference()
+
+    def set_stage(self, stage: int) -> None:
+        """Augmentation stage for the next resets (curriculum)."""
+        self._task.set_stage(stage)
+
+    @property
+    def stage(self) -> int:
+        return self._task.stage
+
+    @property
+    def object_id(self) -> str:
+        return self._task.object_id
+
+    @property
+    def reference_source(self) -> str:
+        return self._task.reference_source
+
+    def metrics(self) -> dict[str, float]:
+        """Episode metrics so far (SR10, SR5, SR3, E_o, E_h, SR_o, SR_h, max_lift, ...)."""
+        return self._task.metrics()
+
+    def __getstate__(self):
+        return {"kwargs": self._kwargs}
+
+    def __setstate__(self, state):
+        k = dict(state["kwargs"])
+        self.__init__(
+            object=k["object"], trajectory=k["trajectory"], data_dir=k["data_dir"], mode=k["mode"],
+            stage=k["stage"], action_mode=k["action_mode"], residual_scale=k["residual_scale"],
+            reward=k["reward"], sim=k["sim"],
+        )
