@@ -341,7 +341,9 @@ impl Scene {
                 };
                 mb.damping_mut()[assembly] = j.damping as Real;
                 mb.armature_mut()[assembly] = j.armature as Real;
-                mb.frictions_mut()[assembly] = j.frictionloss as Real;
+                // MJCF frictionloss (0.001 Nm on every Adroit joint) is dropped: it is 0.1 % of the
+                // weakest servo's torque per radian and would cost one constraint solve per DoF.
+                let _ = j.frictionloss;
                 dofs.push(Dof { link, axis, assembly });
             }
             for c in &robot.couplings {
