@@ -126,11 +126,13 @@ fn sim_config(s: &Bound<'_, PyDict>) -> PyResult<SimConfig> {
             "contact_frequency" => c.contact_frequency = v.extract()?,
             "contact_damping_ratio" => c.contact_damping_ratio = v.extract()?,
             "allowed_linear_error" => c.allowed_linear_error = v.extract()?,
+            "coulomb_friction" => c.coulomb_friction = v.extract()?,
+            "pgs_iterations" => c.pgs_iterations = v.extract()?,
             other => {
                 return Err(to_py(VividexError::unknown(
                     "sim option",
                     other,
-                    &["timestep", "substeps", "solver_iterations", "contact_frequency", "contact_damping_ratio", "allowed_linear_error"],
+                    &["timestep", "substeps", "solver_iterations", "contact_frequency", "contact_damping_ratio", "allowed_linear_error", "coulomb_friction", "pgs_iterations"],
                 )))
             }
         }
@@ -731,6 +733,11 @@ impl Simulator {
 
     fn robot_object_contact_count(&self) -> usize {
         self.scene.robot_object_contact_count()
+    }
+
+    /// Total (normal, tangential) robot-object contact force over the last physics step (N).
+    fn contact_force(&self) -> (f64, f64) {
+        self.scene.robot_object_contact_force()
     }
 
     fn max_penetration(&self) -> f64 {

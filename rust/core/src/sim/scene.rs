@@ -42,6 +42,8 @@ pub struct SimConfig {
     pub substeps: usize,
     /// Solver iterations per physics step (rapier default 4).
     pub solver_iterations: usize,
+    /// PGS iterations inside each solver iteration (rapier default 1).
+    pub pgs_iterations: usize,
     /// Contact spring natural frequency (Hz) of rapier's soft contacts (rapier default 30).
     pub contact_frequency: f64,
     /// Contact damping ratio (rapier default 5).
@@ -50,6 +52,9 @@ pub struct SimConfig {
     pub allowed_linear_error: f64,
     /// Gravity (m/s^2), along -z.
     pub gravity: f64,
+    /// One Coulomb friction constraint per contact point (true) or rapier's simplified per-manifold
+    /// friction (false).
+    pub coulomb_friction: bool,
 }
 
 impl Default for SimConfig {
@@ -58,10 +63,12 @@ impl Default for SimConfig {
             timestep: 0.0025,
             substeps: 10,
             solver_iterations: 4,
+            pgs_iterations: 1,
             contact_frequency: 30.0,
             contact_damping_ratio: 5.0,
             allowed_linear_error: 0.0005,
             gravity: 9.81,
+            coulomb_friction: true,
         }
     }
 }
@@ -371,9 +378,11 @@ impl Scene {
         let mut params = IntegrationParameters::default();
         params.dt = config.timestep as Real;
         params.num_solver_iterations = config.solver_iterations.max(1);
+        params.num_internal_pgs_iterations = config.pgs_iterations.max(1);
         params.contact_softness.natural_frequency = config.contact_frequency as Real;
         params.contact_softness.damping_ratio = config.contact_damping_ratio as Real;
         params.normalized_allowed_linear_error = config.allowed_linear_error as Real;
+        params.friction_model = if config.coulomb_friction { FrictionModel::Coulomb } else { FrictionModel::Simplified };
         let ctrl = vec![0.0; robot.actuators.len()];
         let mut scene = Scene {
             robot,
@@ -416,6 +425,7 @@ impl Scene {
                 .build(),
         );
         let mut handles = vec![];
+        let mut lowest = Real::MAX;
         for (k, piece) in spec.pieces.iter().enumerate() {
             let (shape, local) = match piece {
                 Piece::Convex { points } => {
@@ -443,8 +453,12 @@ impl Scene {
                 Some(m) => builder.mass(m[k] as Real),
                 None => builder.density(spec.density as Real),
             };
-            handles.push(colliders.insert_with_parent(builder.build(), body, bodies));
+            let collider = builder.build();
+            lowest = lowest.min(collider.shape().compute_aabb(collider.position()).mins.z);
+            handles.push(colliders.insert_with_parent(collider, body, bodies));
         }
+        // Start upright, resting on the table (the MJCF origin height is not always the resting one).
+        bodies[body].set_translation(Vector::new(0.0, 0.0, -lowest), true);
         Ok(ObjectHandles { body, colliders: handles, spec })
     }
 
@@ -665,6 +679,28 @@ impl Scene {
             }
         }
         n
+    }
+
+    /// Total normal and tangential contact force (N) between the robot and the object over the
+    /// last physics step.
+    pub fn robot_object_contact_force(&self) -> (f64, f64) {
+        let Some(o) = &self.object else { return (0.0, 0.0) };
+        let (mut n, mut t) = (0.0, 0.0);
+        for &c in &self.robot_colliders {
+            for &oc in &o.colliders {
+                if let Some(p) = self.state.narrow_phase.contact_pair(c, oc) {
+                    for m in p.manifolds().iter() {
+                        for pt in &m.points {
+                            n += pt.data.impulse as f64;
+                            let ti = pt.data.tangent_impulse;
+                            t += (ti.x as f64).hypot(ti.y as f64);
+                        }
+                    }
+                }
+            }
+        }
+        let dt = self.config.timestep;
+        (n / dt, t / dt)
     }
 
     /// Deepest penetration (m, >= 0) between any robot collider and the object.

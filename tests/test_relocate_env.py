@@ -1,0 +1,277 @@
+"""ViViDex-Relocate-v0: API checks, determinism, vector env, rewards, bad input, long random runs."""
+
+from __future__ import annotations
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import vividex_envs  # noqa: F401  (registers the ids)
+from conftest import PROTOCOL1, traj_path
+from vividex_envs import UnknownNameError, VividexDataError
+from vividex_envs.envs.relocate import OBSERVATION_LAYOUT, observation_slices
+from vividex_envs.vector import make_batch
+
+ENV_ID = "ViViDex-Relocate-v0"
+
+
+def real_env(data_dir, obj="006_mustard_bottle", **kw):
+    return gym.make(ENV_ID, data_dir=str(data_dir), trajectory=PROTOCOL1[obj], **kw)
+
+
+def rollout(env, seed, steps=30, action_seed=0):
+    rng = np.random.default_rng(action_seed)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    rewards = []
+    for _ in range(steps):
+        obs, r, te, tr, _ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        out.append(obs)
+        rewards.append(r)
+        if te or tr:
+            obs, _ = env.reset()
+            out.append(obs)
+    return np.stack(out), np.array(rewards)
+
+
+def test_make_without_prior_import_and_without_data():
+    env = gym.make("vividex_envs:ViViDex-Relocate-v0")
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (346,) and obs.dtype == np.float32
+    assert env.unwrapped.object_id == "006_mustard_bottle"
+    assert "built-in" in env.unwrapped.reference_source
+
+
+def test_observation_layout_documents_346_dims():
+    assert sum(n for _, n in OBSERVATION_LAYOUT) == 346
+    assert observation_slices()["phase_cos"] == slice(342, 346)
+
+
+def test_gymnasium_check_env_default():
+    check_env(gym.make(ENV_ID).unwrapped, skip_render_check=True)
+
+
+def test_gymnasium_check_env_real(data_dir):
+    check_env(real_env(data_dir).unwrapped, skip_render_check=True)
+
+
+def test_sb3_check_env(data_dir):
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+    sb3_check(real_env(data_dir, "005_tomato_soup_can").unwrapped, warn=True)
+    sb3_check(gym.make(ENV_ID, action_mode="residual").unwrapped, warn=True)
+
+
+def test_same_seed_same_episode(data_dir):
+    a_obs, a_rew = rollout(real_env(data_dir, stage=2), seed=3)
+    b_obs, b_rew = rollout(real_env(data_dir, stage=2), seed=3)
+    np.testing.assert_array_equal(a_obs, b_obs)
+    np.testing.assert_array_equal(a_rew, b_rew)
+    c_obs, _ = rollout(real_env(data_dir, stage=2), seed=4)
+    assert not np.array_equal(a_obs[0], c_obs[0]), "different seeds must give different episodes"
+
+
+def test_vector_env_matches_single_envs(data_dir):
+    n, steps = 3, 25
+    batch = make_batch(n, seed=10, num_threads=2, data_dir=str(data_dir), trajectory=PROTOCOL1["025_mug"], stage=2)
+    rng = np.random.default_rng(1)
+    acts = rng.uniform(-1, 1, (steps, n, 30)).astype(np.float32).astype(np.float64)
+    obs_b = [batch.reset([10 + i for i in range(n)])]
+    rew_b = []
+    for t in range(steps):
+        o, r, te, tr, fin, _ = batch.step(acts[t])
+        obs_b.append(np.where((te | tr)[:, None], fin, o))
+        rew_b.append(r)
+    for i in range(n):
+        env = real_env(data_dir, "025_mug", stage=2)
+        obs, _ = env.reset(seed=10 + i)
+        np.testing.assert_array_equal(obs, obs_b[0][i])
+        for t in range(steps):
+            obs, r, te, tr, _ = env.step(acts[t, i].astype(np.float32))
+            np.testing.assert_array_equal(obs, obs_b[t + 1][i])
+            assert r == rew_b[t][i]
+            if te or tr:
+                break
+
+
+def test_gym_make_vec_uses_rust_batch():
+    venv = gym.make_vec(ENV_ID, num_envs=2)
+    assert type(venv).__name__ == "RelocateVectorEnv"
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (2, 346)
+    obs, rew, te, tr, info = venv.step(np.zeros((2, 30), np.float32))
+    assert rew.shape == (2,) and np.all(np.isfinite(obs))
+
+
+def test_reward_terms_sum_to_reward(data_dir):
+    env = real_env(data_dir, "005_tomato_soup_can", mode="test")
+    env.reset(seed=0)
+    seen_manipulation = False
+    for a in env.unwrapped.reference_actions():
+        _, r, te, tr, info = env.step(a.astype(np.float32))
+        terms = sum(info[k] for k in ("reward_pregrasp", "reward_contact", "reward_object", "reward_lift", "reward_hand"))
+        assert r == pytest.approx(terms, abs=1e-9)
+        if info["stage"] == 0:
+            assert info["reward_object"] == 0 and info["reward_pregrasp"] > 0
+        else:
+            seen_manipulation = True
+            assert info["reward_pregrasp"] == 0
+            if not info["robot_object_contact"]:
+                assert r == 0  # upstream gating
+        if te or tr:
+            break
+    assert seen_manipulation
+    m = info["episode_metrics"]
+    for k in ("SR10", "SR5", "SR3", "E_o", "E_h", "SR_o", "SR_h"):
+        assert k in m
+
+
+def test_info_keys(data_dir):
+    env = real_env(data_dir)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(30, np.float32))
+    for k in ("object_pos", "object_quat", "fingertip_contact", "lifted", "stage", "pregrasp_success",
+              "object_error", "hand_error", "goal_distance"):
+        assert k in info
+    assert info["object_quat"].shape == (4,)
+    assert info["fingertip_contact"].shape == (5,)
+    goal = env.unwrapped.episode_reference()["goal"]
+    assert -0.3 <= goal[0] <= 0.1 and -0.15 <= goal[1] <= 0.15 and 0.15 <= goal[2] <= 0.25
+
+
+def test_train_mode_terminates_on_pregrasp_failure(data_dir):
+    env = real_env(data_dir, mode="train")
+    env.reset(seed=0)
+    # Holding the hand still at qpos = 0 cannot reach the pre-grasp pose: terminated at step P.
+    steps = 0
+    a = env.unwrapped.reference_actions()[0] * 0 - 0  # zero action = mid range
+    for _ in range(60):
+        _, _, te, tr, info = env.step(a.astype(np.float32))
+        steps += 1
+        if te or tr:
+            break
+    assert te and not tr
+    assert steps == env.unwrapped.episode_reference()["pregrasp_steps"] or info["robot_object_contact"]
+
+
+def test_test_mode_runs_fixed_length(data_dir):
+    env = real_env(data_dir, mode="test")
+    env.reset(seed=0)
+    for t in range(60):
+        _, _, te, tr, _ = env.step(np.zeros(30, np.float32))
+        assert not te
+    assert tr
+
+
+def test_stage_augmentation(data_dir):
+    pos = {}
+    for stage in (0, 1, 2):
+        env = real_env(data_dir, stage=stage)
+        xs = []
+        for seed in range(6):
+            env.reset(seed=seed)
+            ref = env.unwrapped.episode_reference()
+            xs.append((ref["object_pos"][0], ref["object_quat"][0]))
+        pos[stage] = xs
+    assert all(abs(p[0] + 0.0625) < 1e-9 and abs(p[1]) < 1e-9 for p, _ in pos[0])
+    assert all(abs(p[1]) < 1e-9 for p, _ in pos[1])
+    assert len({round(float(q[3]), 6) for _, q in pos[1]}) > 1  # yaw varies
+    assert len({round(float(p[1]), 6) for p, _ in pos[2]}) > 1  # y varies
+
+
+def test_reference_tail_ends_at_goal(data_dir):
+    env = real_env(data_dir, stage=2)
+    env.reset(seed=5)
+    ref = env.unwrapped.episode_reference()
+    np.testing.assert_allclose(ref["object_pos"][-1], ref["goal"], atol=1e-12)
+    steps = np.linalg.norm(np.diff(ref["object_pos"], axis=0), axis=1)
+    assert steps[-5:].max() <= 0.02 + 1e-9
+
+
+def test_residual_reference_actions_are_zero(data_dir):
+    env = real_env(data_dir, action_mode="residual")
+    env.reset(seed=0)
+    acts = env.unwrapped.reference_actions()
+    assert np.abs(acts).max() < 1e-9
+
+
+def test_pickle_round_trip(data_dir):
+    env = real_env(data_dir).unwrapped
+    clone = pickle.loads(pickle.dumps(env))
+    a, _ = env.reset(seed=2)
+    b, _ = clone.reset(seed=2)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_bad_actions_raise(data_dir):
+    env = real_env(data_dir)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"\(30,\)"):
+        env.step(np.zeros(29, np.float32))
+    a = np.zeros(30, np.float32)
+    a[3] = np.nan
+    with pytest.raises(ValueError, match="NaN or inf"):
+        env.step(a)
+    a[3] = np.inf
+    with pytest.raises(ValueError):
+        env.unwrapped._task.step(a.astype(np.float64))
+
+
+def test_bad_trajectory_inputs(data_dir, tmp_path):
+    with pytest.raises(FileNotFoundError, match="missing.npz"):
+        gym.make(ENV_ID, trajectory=str(tmp_path / "missing.npz"))
+    # A trajectory without 'robot_jpos'.
+    t = np.load(traj_path(data_dir, PROTOCOL1["006_mustard_bottle"]))
+    arrays = {k: t[k] for k in t.files if k != "robot_jpos"}
+    bad = tmp_path / "no_jpos.npz"
+    np.savez(bad, **arrays)
+    with pytest.raises(VividexDataError, match=r"no_jpos.npz.*robot_jpos"):
+        gym.make(ENV_ID, trajectory=str(bad), data_dir=str(data_dir))
+    # Non-unit quaternions.
+    arrays = {k: t[k] for k in t.files}
+    arrays["object_orientation"] = arrays["object_orientation"] * 2
+    bad = tmp_path / "bad_quat.npz"
+    np.savez(bad, **arrays)
+    with pytest.raises(VividexDataError, match="object_orientation.*norm"):
+        gym.make(ENV_ID, trajectory=str(bad), data_dir=str(data_dir))
+    # Wrong shape.
+    arrays = {k: t[k] for k in t.files}
+    arrays["object_translation"] = arrays["object_translation"][:, :2]
+    bad = tmp_path / "bad_shape.npz"
+    np.savez(bad, **arrays)
+    with pytest.raises(VividexDataError, match="object_translation.*shape"):
+        gym.make(ENV_ID, trajectory=str(bad), data_dir=str(data_dir))
+    with pytest.raises(UnknownNameError, match="trajectory 'ycb-nothing'"):
+        gym.make(ENV_ID, trajectory="ycb-nothing", data_dir=str(data_dir))
+
+
+def test_bad_arguments():
+    with pytest.raises(UnknownNameError, match="known: .*mustard_bottle"):
+        gym.make(ENV_ID, object="rubber_duck")
+    with pytest.raises(ValueError, match="mode"):
+        gym.make(ENV_ID, mode="eval")
+    with pytest.raises(ValueError, match="stage"):
+        gym.make(ENV_ID, stage=3)
+    with pytest.raises(UnknownNameError, match="action_mode"):
+        gym.make(ENV_ID, action_mode="delta")
+    with pytest.raises(FileNotFoundError, match="VIVIDEX_DATA|data_dir"):
+        gym.make(ENV_ID, data_dir="/nonexistent/vividex")
+
+
+def test_1e5_random_steps_stay_finite(data_dir):
+    """10^5 random steps across the five objects (and the built-in default): no NaN, no crash."""
+    total = 0
+    rng = np.random.default_rng(0)
+    configs = [dict(data_dir=str(data_dir), trajectory=s) for s in PROTOCOL1.values()] + [dict()]
+    per = 100_000 // len(configs) // 8 + 1
+    for kw in configs:
+        batch = make_batch(8, seed=0, num_threads=2, stage=2, **kw)
+        obs = batch.reset(None)
+        assert np.all(np.isfinite(obs))
+        for _ in range(per):
+            obs, rew, te, tr, fin, _ = batch.step(rng.uniform(-1, 1, (8, 30)))
+            assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew)) and np.all(np.isfinite(fin))
+            total += 8
+    assert total >= 100_000

@@ -1,0 +1,92 @@
+"""Simulator credibility: resting objects, servo tracking, snapshots, grasps, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import PROTOCOL1, traj_path
+from vividex_envs import _vividex
+from vividex_envs.grasp_check import scripted_grasp
+
+
+@pytest.mark.parametrize("obj", ["006_mustard_bottle", "005_tomato_soup_can", "004_sugar_box", "025_mug"])
+def test_object_at_rest_moves_less_than_1mm_in_2s(data_dir, obj):
+    sim = _vividex.Simulator(object=obj, data_dir=str(data_dir))
+    # Let it settle onto the table first (the MJCF origin height is the resting height).
+    sim.step(8)
+    p0 = sim.object_com().copy()
+    sim.step(80)  # 2 s
+    assert np.linalg.norm(sim.object_com() - p0) < 1e-3
+    assert sim.object_touches_table()
+
+
+def test_servo_tracking_tolerance(data_dir):
+    """In free space the servos settle within 2 s: root slides to 2 mm, hinges and fingers to 0.005 rad."""
+    sim = _vividex.Simulator(data_dir=str(data_dir))
+    t = _vividex.load_trajectory(traj_path(data_dir, PROTOCOL1["006_mustard_bottle"]))
+    q = np.asarray(t["robot_qpos"][0], dtype=np.float64).copy()
+    q[1] += 0.15  # 15 cm above the frame-0 pose, whose fingertips touch the table edge (spec 9)
+    # Respect the finger coupling (J1 = 0.876 J0) so the targets are reachable.
+    for j1, j0 in [(10, 11), (14, 15), (18, 19), (23, 24)]:
+        q[j1] = 0.00705 / 0.00805 * q[j0]
+    ctrl = sim.ctrl_for_qpos(q)  # targets clipped to the control ranges
+    sim.set_ctrl(ctrl)
+    sim.step(80)
+    err = np.abs(sim.qpos() - ctrl)
+    assert err[:3].max() < 2e-3, err[:3]
+    assert err[3:].max() < 5e-3, err[3:]
+
+
+def test_snapshot_restores_exactly(data_dir):
+    sim = _vividex.Simulator(object="005_tomato_soup_can", data_dir=str(data_dir))
+    sim.set_ctrl(np.full(30, 0.1))
+    sim.step(5)
+    sim.save()
+    sim.step(20)
+    a = (sim.qpos().copy(), sim.object_pose()[0].copy())
+    sim.restore()
+    sim.step(20)
+    b = (sim.qpos(), sim.object_pose()[0])
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+
+
+def test_non_finite_targets_raise(data_dir):
+    sim = _vividex.Simulator(data_dir=str(data_dir))
+    bad = np.zeros(30)
+    bad[4] = np.nan
+    with pytest.raises(ValueError, match=r"ctrl\[4\] is not finite"):
+        sim.set_ctrl(bad)
+    with pytest.raises(ValueError, match=r"shape \(30,\)"):
+        sim.set_ctrl(np.zeros(29))
+    with pytest.raises(ValueError, match="qpos"):
+        sim.set_qpos(np.full(30, np.inf))
+
+
+GRASP_OBJECTS = ["006_mustard_bottle", "005_tomato_soup_can"]
+
+
+@pytest.mark.parametrize("obj", GRASP_OBJECTS)
+def test_scripted_grasp_lifts_holds_and_carries(data_dir, obj):
+    r = scripted_grasp(traj_path(data_dir, PROTOCOL1[obj]), str(data_dir))
+    assert r.finite
+    assert r.lift >= 0.099, f"lifted only {r.lift:.3f} m"
+    assert r.held_lift >= 0.095, f"dropped to {r.held_lift:.3f} m after hold and carry"
+    assert r.slip < 0.01, f"slip relative to the palm {r.slip * 1000:.1f} mm"
+    assert r.penetration < 0.003, f"penetration {r.penetration * 1000:.1f} mm"
+    assert r.contacts >= 3
+
+
+@pytest.mark.xfail(strict=True, reason="known: the sugar box (0.90 kg, 17.5 cm tall) tips out of the "
+                   "scripted pinch of sequence 20200918_113441; see docs/physics.md")
+def test_scripted_grasp_sugar_box(data_dir):
+    r = scripted_grasp(traj_path(data_dir, PROTOCOL1["004_sugar_box"]), str(data_dir))
+    assert r.lift >= 0.099 and r.held_lift >= 0.095 and r.slip < 0.01
+
+
+@pytest.mark.parametrize("obj", GRASP_OBJECTS)
+def test_grasp_also_holds_at_5ms_x5_substeps(data_dir, obj):
+    """The faster setting used by the 'fast' training preset keeps the grasp."""
+    r = scripted_grasp(traj_path(data_dir, PROTOCOL1[obj]), str(data_dir), {"timestep": 0.005, "substeps": 5})
+    assert r.lift >= 0.099 and r.held_lift >= 0.095 and r.slip < 0.01 and r.penetration < 0.003

@@ -1,0 +1,196 @@
+"""``vividex``: command line of vividex-envs.
+
+Subcommands::
+
+    vividex train-state --preset fast --trajectory NAME --steps N --out DIR --seed S
+                        [--data-dir D] [--object O] [--resume | --overwrite]
+                        [--eval-every N] [--eval-episodes N] [--checkpoint-every N]
+                        [--curriculum-every N] [--curriculum-episodes N] [--env-kwargs JSON]
+                        [--no-progress] [--quiet]
+    vividex evaluate POLICY|reference [--episodes 100] [--seed 0] [--data-dir D]
+                        [--trajectory NAME] [--object O] [--preset P] [--env-kwargs JSON]
+                        [--mode test|train] [--stage 0|1|2] [--stochastic] [--out FILE.md]
+
+``python -m vividex_envs.cli ...`` is the same. ``--data-dir`` defaults to ``$VIVIDEX_DATA``, else
+the built-in default env (no data needed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any, Sequence
+
+__all__ = ["main", "build_parser"]
+
+
+def _positive_int(s: str) -> int:
+    """A positive integer; ``1e6`` / ``2.5e5`` style accepted when the value is whole."""
+    try:
+        v = int(s)
+    except ValueError:
+        try:
+            f = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
+        if not f.is_integer():
+            raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
+        v = int(f)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}")
+    return v
+
+
+def _nonneg_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {s!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {s!r}")
+    return v
+
+
+def _json_dict(s: str) -> dict[str, Any]:
+    try:
+        v = json.loads(s)
+    except json.JSONDecodeError as e:
+        raise argparse.ArgumentTypeError(f"not valid JSON ({e.msg} at column {e.colno}): {s!r}") from None
+    if not isinstance(v, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object like '{{\"sim\": {{\"substeps\": 5}}}}', got {s!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from vividex_envs.rl.presets import PRESETS
+
+    parser = argparse.ArgumentParser(prog="vividex", description="ViViDex environments: train and evaluate policies.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    t = sub.add_parser(
+        "train-state", help="train a state policy with PPO",
+        description="Train a ViViDex state policy with PPO (stable-baselines3). Writes config.json, eval.csv, "
+                    "TensorBoard logs (DIR/tb), checkpoints, last.zip and best.zip into --out.",
+    )
+    t.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="training recipe (default: fast; on --resume: the run's own)")
+    t.add_argument("--trajectory", default=None,
+                   help="sequence name in DATA/trajectories/ycb, or an npz path (default: the object's first sequence)")
+    t.add_argument("--object", default=None, help="YCB object id or short name (default: from the trajectory)")
+    t.add_argument("--steps", type=_positive_int, required=True, help="total env steps (over resumes)")
+    t.add_argument("--out", required=True, help="run directory")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--data-dir", default=None, help="data directory (default: $VIVIDEX_DATA, else built-in)")
+    g = t.add_mutually_exclusive_group()
+    g.add_argument("--resume", action="store_true", help="continue OUT/last.zip up to --steps")
+    g.add_argument("--overwrite", action="store_true", help="start again in an OUT that holds a run")
+    t.add_argument("--eval-every", type=_positive_int, default=None, help="env steps between evaluations")
+    t.add_argument("--eval-episodes", type=_nonneg_int, default=None, help="episodes per evaluation (0: none)")
+    t.add_argument("--checkpoint-every", type=_positive_int, default=None, help="env steps between checkpoints")
+    t.add_argument("--curriculum-every", type=_positive_int, default=None, help="env steps between curriculum checks")
+    t.add_argument("--curriculum-episodes", type=_positive_int, default=None, help="episodes per curriculum check")
+    t.add_argument("--env-kwargs", type=_json_dict, default=None,
+                   help="extra env kwargs as JSON, e.g. '{\"reward\": {\"gate_on_contact\": false}}'")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--quiet", action="store_true", help="no per-evaluation lines")
+
+    e = sub.add_parser(
+        "evaluate", help="evaluate a policy zip or the reference replay",
+        description="Evaluate a PPO zip (or a run directory: its best.zip, else last.zip), or 'reference' "
+                    "(replay of the episode's reference). Prints a markdown table (SR in %%, errors in cm).",
+    )
+    e.add_argument("policy", help="policy .zip, run directory, or 'reference'")
+    e.add_argument("--episodes", type=_positive_int, default=100)
+    e.add_argument("--seed", type=int, default=0, help="episode k is reset with seed SEED + k")
+    e.add_argument("--data-dir", default=None, help="data directory (default: $VIVIDEX_DATA, else the training one)")
+    e.add_argument("--trajectory", default=None, help="evaluate on this sequence (name or npz path)")
+    e.add_argument("--object", default=None, help="evaluate on this object")
+    e.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="take the env kwargs (action mode, sim) of a preset instead of the policy's json")
+    e.add_argument("--env-kwargs", type=_json_dict, default=None,
+                   help="env kwargs as JSON, instead of the policy's stored ones (merged over --preset)")
+    e.add_argument("--mode", choices=("test", "train"), default="test")
+    e.add_argument("--stage", type=int, choices=(0, 1, 2), default=2)
+    e.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
+    e.add_argument("--out", default=None, help="write FILE.md, FILE.csv (episodes) and FILE.json")
+    return parser
+
+
+def _cmd_train(a: argparse.Namespace) -> int:
+    from vividex_envs.rl.train_state import train
+
+    summary = train(
+        preset=a.preset or ("fast" if not a.resume else _stored_or_default(a.out)),
+        total_steps=a.steps, out_dir=a.out, seed=a.seed, data_dir=a.data_dir, trajectory=a.trajectory,
+        object=a.object, resume=a.resume, eval_every=a.eval_every, eval_episodes=a.eval_episodes,
+        progress=not a.no_progress, extra_env_kwargs=a.env_kwargs, checkpoint_every=a.checkpoint_every,
+        curriculum_every=a.curriculum_every, curriculum_episodes=a.curriculum_episodes,
+        overwrite=a.overwrite, verbose=not a.quiet,
+    )
+    return 130 if summary.get("interrupted") else 0
+
+
+def _stored_or_default(out: str) -> str:
+    """The preset name of the run in ``out`` (for --resume without --preset), else "fast"."""
+    from pathlib import Path
+
+    cfg = Path(out).expanduser() / "config.json"
+    if cfg.is_file():
+        try:
+            return json.loads(cfg.read_text())["preset"]["name"]
+        except (KeyError, ValueError, TypeError):
+            pass
+    return "fast"
+
+
+def _cmd_evaluate(a: argparse.Namespace) -> int:
+    from vividex_envs.rl.evaluate import evaluate, markdown_table
+
+    env_kwargs = None
+    if a.preset is not None or a.env_kwargs is not None:
+        env_kwargs = {}
+        if a.preset is not None:
+            from vividex_envs.rl.presets import get_preset
+
+            env_kwargs.update(get_preset(a.preset).env_kwargs())
+        env_kwargs.update(a.env_kwargs or {})
+    res = evaluate(
+        a.policy, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir, env_kwargs=env_kwargs, mode=a.mode,
+        stage=a.stage, deterministic=not a.stochastic, trajectory=a.trajectory, object=a.object, out=a.out,
+    )
+    print(markdown_table(res))
+    t = res["timing"]
+    print(
+        f"\n{res['mean']['episodes']} episodes (seeds {a.seed}..{a.seed + a.episodes - 1}), mode {res['mode']}, "
+        f"stage {res['stage']}, {'stochastic' if a.stochastic else 'deterministic'}; object {res['object']}, "
+        f"reference {res['reference']}; {t['env_steps_per_s']:.0f} env steps/s"
+    )
+    if res.get("written"):
+        print("wrote " + ", ".join(res["written"]))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``vividex`` console script; returns the exit status."""
+    parser = build_parser()
+    a = parser.parse_args(argv)
+    from vividex_envs import UnknownNameError, VividexDataError
+
+    try:
+        if a.command == "train-state":
+            code = _cmd_train(a)
+        else:
+            code = _cmd_evaluate(a)
+    except (FileNotFoundError, FileExistsError, ValueError, UnknownNameError, VividexDataError) as err:
+        print(f"vividex {a.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"vividex {a.command}: interrupted", file=sys.stderr)
+        return 130
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

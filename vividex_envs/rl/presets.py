@@ -1,0 +1,267 @@
+"""Training presets for the ViViDex state policies (PPO, stable-baselines3).
+
+Two presets:
+
+* ``"upstream"``: the hyperparameters of the ViViDex code (spec section 4), with the upstream action
+  interface (absolute joint targets) and the upstream simulator settings. Meant for a many-core
+  machine and 6e7..3e8 env steps, as upstream.
+* ``"fast"``: our preset for a 2-core laptop: residual actions around the reference, a 2x cheaper
+  simulator step and larger, fewer, more reused batches, so a policy improves within ~1e6 steps.
+
+A preset holds everything ``train()`` needs besides the data (trajectory, object, data_dir), so a
+run's ``config.json`` (which stores the preset as a dict) is enough to reproduce or resume it.
+
+Example::
+
+    from vividex_envs.rl.presets import get_preset
+    p = get_preset("fast", n_envs=8)       # a copy with overrides
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["Preset", "PRESETS", "get_preset", "preset_from_dict"]
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Environment and PPO settings of one training recipe. Field defaults are upstream's."""
+
+    name: str
+    description: str = ""
+
+    # --- environment (keyword arguments of make_sb3_vec_env / gym.make, minus data and mode) ---
+    #: "absolute" (upstream: action i maps onto actuator i's control range) or "residual".
+    action_mode: str = "absolute"
+    #: Residual bound as a fraction of each half range; None = the env default (0.1).
+    residual_scale: float | None = None
+    #: Simulator overrides (None = upstream: timestep 0.0025 s, 10 substeps, 40 Hz control).
+    sim: dict[str, Any] | None = None
+    #: Reward overrides (None = upstream reward, see RelocateEnv's docstring).
+    reward: dict[str, Any] | None = None
+    #: Parallel training envs (all stepped together in Rust) and the rayon threads stepping them
+    #: (0 = one per core).
+    n_envs: int = 32
+    num_threads: int = 0
+
+    # --- PPO ---
+    n_steps: int = 128  # per env and rollout
+    batch_size: int = 256  # minibatch
+    n_epochs: int = 5
+    learning_rate: float = 1e-5
+    #: "constant" or "linear" (linear decay from learning_rate to learning_rate * lr_final_fraction).
+    lr_schedule: str = "constant"
+    lr_final_fraction: float = 0.0
+    gamma: float = 0.95
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.001
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5  # SB3 default, upstream does not change it
+    #: Hidden layers of the separate policy and value MLPs.
+    net_arch_pi: tuple[int, ...] = (256, 128)
+    net_arch_vf: tuple[int, ...] = (256, 128)
+    activation: str = "tanh"  # "tanh" or "relu"
+    ortho_init: bool = True
+    log_std_init: float = -1.6
+    adam_eps: float = 1e-5
+    #: Initial action mean: "qpos0" (upstream warm start: action-net bias = normalised action of
+    #: qpos = 0, +0.2 on index 1 and 6..29, clipped to +-1; for absolute actions) or "zero"
+    #: (action-net weights and bias zero: mean action 0 everywhere; for residual actions this
+    #: replays the reference).
+    action_init: str = "qpos0"
+
+    # --- curriculum (augmentation stage 0 -> 1 -> 2) ---
+    #: Every curriculum_every env steps, curriculum_episodes stochastic episodes in train mode at the
+    #: current stage; stage += 1 (max 2) if their mean pre-grasp success > curriculum_threshold.
+    curriculum_every: int = 1_000_000
+    curriculum_episodes: int = 25
+    curriculum_threshold: float = 0.95
+
+    # --- bookkeeping (not upstream facts: our defaults) ---
+    #: Deterministic evaluation (test mode, stage 2) every eval_every env steps, eval_episodes episodes.
+    eval_every: int = 1_000_000
+    eval_episodes: int = 25
+    #: Checkpoint (checkpoints/ppo_<steps>.zip and last.zip) every checkpoint_every env steps.
+    checkpoint_every: int = 5_000_000
+
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """The env keyword arguments this preset sets (gym.make / make_sb3_vec_env)."""
+        return {
+            "action_mode": self.action_mode,
+            "residual_scale": self.residual_scale,
+            "sim": None if self.sim is None else dict(self.sim),
+            "reward": None if self.reward is None else dict(self.reward),
+        }
+
+    @property
+    def rollout_size(self) -> int:
+        """Env steps per PPO rollout (n_envs * n_steps)."""
+        return self.n_envs * self.n_steps
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["net_arch_pi"] = list(self.net_arch_pi)
+        d["net_arch_vf"] = list(self.net_arch_vf)
+        return d
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first inconsistent field."""
+        if self.action_mode not in ("absolute", "residual"):
+            raise ValueError(f"preset {self.name!r}: action_mode must be 'absolute' or 'residual', got {self.action_mode!r}")
+        if self.action_init not in ("qpos0", "zero"):
+            raise ValueError(f"preset {self.name!r}: action_init must be 'qpos0' or 'zero', got {self.action_init!r}")
+        if self.lr_schedule not in ("constant", "linear"):
+            raise ValueError(f"preset {self.name!r}: lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
+        if self.activation not in ("tanh", "relu"):
+            raise ValueError(f"preset {self.name!r}: activation must be 'tanh' or 'relu', got {self.activation!r}")
+        for k in ("n_envs", "n_steps", "batch_size", "n_epochs", "curriculum_every", "curriculum_episodes",
+                  "eval_every", "checkpoint_every"):
+            if int(getattr(self, k)) <= 0:
+                raise ValueError(f"preset {self.name!r}: {k} must be positive, got {getattr(self, k)!r}")
+        if self.eval_episodes < 0:
+            raise ValueError(f"preset {self.name!r}: eval_episodes must be >= 0, got {self.eval_episodes!r}")
+        if self.rollout_size % self.batch_size:
+            # SB3 only warns; a truncated last minibatch silently changes the update.
+            raise ValueError(
+                f"preset {self.name!r}: n_envs * n_steps = {self.rollout_size} is not a multiple of "
+                f"batch_size = {self.batch_size}"
+            )
+
+
+UPSTREAM = Preset(
+    name="upstream",
+    description="ViViDex upstream PPO (spec section 4): absolute actions, upstream simulator, 32 x 128 rollouts.",
+    # Upstream action interface: absolute joint targets over the control ranges.
+    action_mode="absolute",
+    residual_scale=None,
+    sim=None,  # upstream physics: dt 0.0025 s x 10 substeps
+    reward=None,
+    n_envs=32,  # 32 envs x n_steps 128 = 4096 steps per rollout
+    num_threads=0,
+    n_steps=128,
+    batch_size=256,
+    n_epochs=5,
+    learning_rate=1e-5,  # constant
+    lr_schedule="constant",
+    gamma=0.95,
+    gae_lambda=0.95,
+    clip_range=0.2,
+    ent_coef=0.001,
+    vf_coef=0.5,
+    net_arch_pi=(256, 128),
+    net_arch_vf=(256, 128),
+    activation="tanh",
+    ortho_init=True,
+    log_std_init=-1.6,
+    adam_eps=1e-5,
+    action_init="qpos0",  # warm start at the initial hand pose
+    curriculum_every=1_000_000,
+    curriculum_episodes=25,
+    curriculum_threshold=0.95,
+    eval_every=1_000_000,
+    eval_episodes=25,
+    checkpoint_every=5_000_000,
+)
+
+FAST = Preset(
+    name="fast",
+    description=(
+        "2-core laptop preset: residual actions around the reference, dt 0.005 x 5 substeps, "
+        "16 x 64 rollouts, lr 3e-4, 10 epochs."
+    ),
+    # Residual actions: the policy only learns a correction (bounded by residual_scale, 10% of each
+    # half range by default) to the reference's joint targets. With a zero mean action the episode
+    # starts as a replay of the reference, so exploration starts near a grasp instead of at qpos = 0;
+    # this is what makes learning feasible within ~1e6 steps instead of upstream's 6e7+.
+    action_mode="residual",
+    residual_scale=None,  # env default 0.1
+    # Same 25 ms control step as upstream with half the substeps: ~2x faster stepping (16 envs on
+    # 2 cores: ~1100 vs ~540 steps/s). Grasps still hold: vividex_envs.grasp_check on the tomato soup
+    # can lifts 10.2 cm with 1.5 mm slip and 0.95 mm penetration (default sim: 10.0 cm, 1.6 mm, 0.96 mm).
+    sim={"timestep": 0.005, "substeps": 5},
+    reward=None,
+    # 16 envs fit 2 cores well (the Rust batch steps them on 2 rayon threads; more envs just lengthen
+    # each vec step); 64 steps per env keeps rollouts short (1024 steps) so updates come often.
+    n_envs=16,
+    num_threads=2,
+    n_steps=64,
+    # 2 minibatches x 10 epochs = 20 gradient steps per 1024-step rollout: more sample reuse than
+    # upstream (5 epochs of 256) since env steps, not gradient steps, are the scarce resource here.
+    batch_size=512,
+    n_epochs=10,
+    # 3e-4 (the SB3/Adam default) instead of 1e-5: upstream's rate is tuned for 3e8 steps; ours must
+    # move in 1e6. Constant by default so that resuming to a larger --steps keeps the same rate;
+    # set lr_schedule="linear" for a decay to 0 over the run.
+    learning_rate=3e-4,
+    lr_schedule="constant",
+    # Same discounting as upstream: 60-step episodes, gamma 0.95 -> ~20-step horizon.
+    gamma=0.95,
+    gae_lambda=0.95,
+    clip_range=0.2,
+    # No entropy bonus: the std is learned from log_std_init; with residuals exploration is cheap.
+    ent_coef=0.0,
+    vf_coef=0.5,
+    net_arch_pi=(256, 128),  # same networks as upstream
+    net_arch_vf=(256, 128),
+    activation="tanh",
+    ortho_init=True,
+    # std 0.37 of the residual bound (~3.7% of each half range): enough noise to find corrections
+    # without throwing the replayed grasp away (upstream's -1.6 is for absolute actions).
+    log_std_init=-1.0,
+    adam_eps=1e-5,
+    # Zero mean action = residual 0 = replay the reference (see action_mode).
+    action_init="zero",
+    # Upstream's curriculum rule, checked 5x more often (runs are ~100x shorter) on fewer episodes.
+    curriculum_every=200_000,
+    curriculum_episodes=10,
+    curriculum_threshold=0.95,
+    eval_every=200_000,
+    eval_episodes=20,
+    checkpoint_every=500_000,
+)
+
+PRESETS: dict[str, Preset] = {"upstream": UPSTREAM, "fast": FAST}
+
+
+def get_preset(name: str | Preset, **overrides: Any) -> Preset:
+    """The preset ``name`` (or a Preset itself), with fields overridden by keyword.
+
+    Raises:
+        ValueError: unknown preset or field name.
+    """
+    if isinstance(name, Preset):
+        base = name
+    else:
+        try:
+            base = PRESETS[name]
+        except KeyError:
+            raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}") from None
+    if overrides:
+        fields = {f.name for f in dataclasses.fields(Preset)}
+        bad = sorted(set(overrides) - fields)
+        if bad:
+            raise ValueError(f"unknown preset field(s) {bad}; valid fields: {sorted(fields)}")
+        base = dataclasses.replace(base, **overrides)
+    base.validate()
+    return base
+
+
+def preset_from_dict(d: dict[str, Any]) -> Preset:
+    """Inverse of ``Preset.to_dict`` (as stored in a run's config.json); unknown keys are rejected."""
+    d = dict(d)
+    for k in ("net_arch_pi", "net_arch_vf"):
+        if k in d:
+            d[k] = tuple(int(x) for x in d[k])
+    fields = {f.name for f in dataclasses.fields(Preset)}
+    bad = sorted(set(d) - fields)
+    if bad:
+        raise ValueError(f"unknown preset field(s) {bad} in stored config")
+    p = Preset(**d)
+    p.validate()
+    return p
