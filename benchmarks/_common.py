@@ -9,6 +9,7 @@ import io
 import os
 import platform
 import tempfile
+import time
 from pathlib import Path
 from types import ModuleType
 
@@ -99,6 +100,42 @@ class MujocoPeer:
             with contextlib.suppress(OSError):
                 os.unlink(path)
         self._xml.clear()
+
+
+class BackgroundLoad:
+    """CPU time used by *other* processes while a measurement runs, in cores (0 = quiet machine).
+
+    Machine busy time from ``/proc/stat`` minus this process's own CPU time, over the wall time
+    between ``start()`` and ``stop()``. On a shared VM this tells which numbers were disturbed.
+    """
+
+    def __init__(self) -> None:
+        self._t0 = self._busy0 = self._own0 = 0.0
+
+    @staticmethod
+    def _machine_busy_s() -> float:
+        try:
+            with open("/proc/stat") as f:
+                fields = [float(x) for x in f.readline().split()[1:]]
+        except OSError:
+            return float("nan")
+        idle = fields[3] + (fields[4] if len(fields) > 4 else 0.0)  # idle + iowait
+        busy = sum(fields[:8]) - idle  # user nice system idle iowait irq softirq steal
+        return busy / os.sysconf("SC_CLK_TCK")
+
+    @staticmethod
+    def _own_s() -> float:
+        t = os.times()
+        return t.user + t.system
+
+    def start(self) -> "BackgroundLoad":
+        self._t0, self._busy0, self._own0 = time.perf_counter(), self._machine_busy_s(), self._own_s()
+        return self
+
+    def stop(self) -> float:
+        wall = time.perf_counter() - self._t0
+        other = (self._machine_busy_s() - self._busy0) - (self._own_s() - self._own0)
+        return max(other, 0.0) / wall if wall > 0 else float("nan")
 
 
 def quiet_import_gymnasium_robotics() -> None:

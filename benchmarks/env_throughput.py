@@ -21,7 +21,8 @@ Each figure is the median over ``--repeats`` timed windows of at least ``--secon
 short untimed warm-up. Actions are drawn beforehand, outside the timer.
 
 The last line is ``ratio_vs_mujoco: X`` = our single-env steps/s / MuJoCo peer steps/s (both 25 ms
-control steps); above 1 means ours is faster.
+control steps); above 1 means ours is faster. The ``other load`` column is the CPU (in cores) that
+other processes used during each measurement: figures taken with it well above 0 are disturbed.
 
 Usage::
 
@@ -155,29 +156,36 @@ def main() -> int:
     print(f"# env_throughput: {C.machine_info()}")
     print(f"# data {a.data}; sequence {a.sequence}; repeats {a.repeats} x >= {a.seconds:g} s")
 
-    rows = []  # (label, cores, steps/s, control dt)
+    load = C.BackgroundLoad()
     pinned = C.pin_current_thread(a.cpu)
+    load.start()
     single, ep_len = bench_single_env(a.data, a.sequence, a.repeats, a.seconds, a.seed)
-    rows.append((f"ours single env (train, mean episode {ep_len:.1f} steps)", "1", single, C.CONTROL_DT))
+    single_row = (f"ours single env (train, mean episode {ep_len:.1f} steps)", "1", single, C.CONTROL_DT, load.stop())
     peer = C.MujocoPeer(a.peer, a.data)
+    load.start()
     peer_rate = bench_peer(peer, a.sequence, a.repeats, a.seconds)
+    peer_row = ("MuJoCo peer open-loop replay (bare physics)", "1", peer_rate, C.CONTROL_DT, load.stop())
     peer.close()
-    rows.append(("MuJoCo peer open-loop replay (bare physics)", "1", peer_rate, C.CONTROL_DT))
+    load.start()
     gr_rate, gr_dt = bench_gym_robotics(a.repeats, a.seconds, a.seed)
-    rows.append(("gymnasium-robotics AdroitHandRelocate-v1", "1", gr_rate, gr_dt))
-    C.unpin_current_thread()
+    gr_row = ("gymnasium-robotics AdroitHandRelocate-v1", "1", gr_rate, gr_dt, load.stop())
+    C.unpin_current_thread()  # the batch's Rust threads may use every CPU
+    batch_rows = []
     for n in a.num_envs:
+        load.start()
         rate = bench_batch(a.data, a.sequence, n, a.threads, a.repeats, a.seconds, a.seed)
-        rows.insert(1 + a.num_envs.index(n), (f"ours batched, {n} envs, {a.threads} threads", str(a.threads),
-                                              rate, C.CONTROL_DT))
+        batch_rows.append((f"ours batched, {n} envs, {a.threads} threads", str(a.threads), rate, C.CONTROL_DT,
+                           load.stop()))
 
-    print(f"# single-threaded rows: {pinned}")
+    print(f"# single-threaded rows: {pinned}; 'other load' = CPU cores used by other processes meanwhile")
     print()
-    hdr = f"{'environment':<52}{'cores':>6}{'control dt':>12}{'steps/s':>10}{'ms/step':>9}{'sim s / wall s':>16}"
+    hdr = (f"{'environment':<50}{'cores':>6}{'control dt':>12}{'steps/s':>9}{'wall ms/step':>14}"
+           f"{'sim s/wall s':>14}{'other load':>12}")
     print(hdr)
     print("-" * len(hdr))
-    for label, cores, rate, dt in rows:
-        print(f"{label:<52}{cores:>6}{1e3 * dt:>9.0f} ms{rate:>10.0f}{1e3 / rate:>9.3f}{rate * dt:>16.2f}")
+    for label, cores, rate, dt, other in [single_row, *batch_rows, peer_row, gr_row]:
+        print(f"{label:<50}{cores:>6}{1e3 * dt:>9.0f} ms{rate:>9.0f}{1e3 / rate:>14.3f}{rate * dt:>14.2f}"
+              f"{other:>12.2f}")
     print()
     print(f"ratio_vs_mujoco: {single / peer_rate:.2f}")
     return 0

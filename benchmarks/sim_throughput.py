@@ -15,8 +15,8 @@ What is measured
    by repeat, in this one process, pinned to one CPU (``--cpu``).
    The peer is imported in-process and its own ``scene_for`` / ``replay`` functions are used.
 2. **Scripted contact-rich grasp-lift-hold-carry** (``vividex_envs.grasp_check.scripted_grasp``) on
-   the mustard bottle and the tomato soup can: ~240 control steps with five fingertips on the object
-   for most of them. Reported per control step two ways: the whole call (building the simulator and
+   the mustard bottle and the tomato soup can: ~240-280 control steps (reach, squeeze, lift 10 cm,
+   hold 2 s, carry 10 cm), holding the object in the closed hand from the squeeze on. Reported per control step two ways: the whole call (building the simulator and
    the Python script included) and the time inside ``Simulator.step`` only. The MuJoCo peer has no
    counterpart of this scenario.
 
@@ -25,11 +25,13 @@ control step). ``ALT 5ms x5`` rows use ``sim={"timestep": 0.005, "substeps": 5}`
 control step, half the physics steps); they are not part of the ratio.
 
 The last line is ``ratio_vs_mujoco: X``: MuJoCo mean ms per control step / ours (upstream setting);
-above 1 means ours is faster.
+above 1 means ours is faster. ``other load`` columns give the CPU (in cores) that other processes
+used meanwhile: rows taken with it well above 0 are disturbed (the interleaving keeps the ratio
+fairer than the absolute times).
 
 Usage::
 
-    python benchmarks/sim_throughput.py [--data DIR] [--repeats 5] [--cpu 0]
+    python benchmarks/sim_throughput.py [--data DIR] [--repeats 7] [--cpu 0]
 """
 
 from __future__ import annotations
@@ -124,7 +126,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=C.default_data_dir(),
                     help="vividex-data directory (default: $VIVIDEX_DATA or ../shared/vividex-data)")
-    ap.add_argument("--repeats", type=int, default=5, help="replays per sequence and setting (median taken)")
+    ap.add_argument("--repeats", type=int, default=7, help="replays per sequence and setting (median taken)")
     ap.add_argument("--peer", default=C.default_peer_path(), help="path of mujoco_peer.py")
     ap.add_argument("--cpu", type=int, default=0, help="CPU to pin this process to (-1: no pinning)")
     a = ap.parse_args()
@@ -141,9 +143,11 @@ def main() -> int:
     replay_ours(trajs[C.SEQUENCES[0]], a.data, None)
     peer.replay_ms(C.SEQUENCES[0])
 
+    load = C.BackgroundLoad()
     rows = []
     for seq in C.SEQUENCES:
         ours, alt, mj, diag_ours = [], [], [], None
+        load.start()
         for _ in range(a.repeats):  # interleaved so that drift of the shared VM hits all three alike
             ms, diag_ours = replay_ours(trajs[seq], a.data, None)
             ours.append(ms)
@@ -151,17 +155,18 @@ def main() -> int:
             mj.append(peer.replay_ms(seq))
         rows.append(dict(seq=seq, steps=diag_ours["steps"], ours=statistics.median(ours),
                          alt=statistics.median(alt), mj=statistics.median(mj), diag=diag_ours,
-                         peer_summary=peer.last_summary))
+                         peer_summary=peer.last_summary, other=load.stop()))
     peer.close()
 
     print()
     print("Open-loop replay, ms per 25 ms control step (median of repeats; lower is better)")
-    hdr = f"{'sequence':<24}{'steps':>6}{'ours 2.5ms x10':>16}{'MuJoCo 2.5ms x10':>18}{'MuJoCo/ours':>13}{'ours ALT 5ms x5':>17}"
+    hdr = (f"{'sequence':<24}{'steps':>6}{'ours 2.5ms x10':>16}{'MuJoCo 2.5ms x10':>18}{'MuJoCo/ours':>13}"
+           f"{'ours ALT 5ms x5':>17}{'other load':>12}")
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
         print(f"{C.short_name(r['seq']):<24}{r['steps']:>6}{r['ours']:>16.3f}{r['mj']:>18.3f}"
-              f"{r['mj'] / r['ours']:>13.2f}{r['alt']:>17.3f}")
+              f"{r['mj'] / r['ours']:>13.2f}{r['alt']:>17.3f}{r['other']:>12.2f}")
     mean_ours = statistics.fmean(r["ours"] for r in rows)
     mean_mj = statistics.fmean(r["mj"] for r in rows)
     mean_alt = statistics.fmean(r["alt"] for r in rows)
@@ -181,17 +186,19 @@ def main() -> int:
     print()
     print("Scripted grasp-lift-hold-carry (ours only), ms per 25 ms control step (median of repeats)")
     hdr = (f"{'object':<22}{'setting':<15}{'steps':>6}{'whole call':>12}{'in step()':>11}"
-           f"{'lift cm':>9}{'held cm':>9}{'slip mm':>9}{'tips':>6}")
+           f"{'lift cm':>9}{'held cm':>9}{'slip mm':>9}{'tips':>6}{'other load':>12}")
     print(hdr)
     print("-" * len(hdr))
     for seq in GRASP_SEQUENCES:
         for label, opts in (("2.5ms x10", None), ("ALT 5ms x5", C.ALT_SIM)):
+            load.start()
             runs = [grasp_ours(C.trajectory_path(a.data, seq), a.data, opts) for _ in range(a.repeats)]
             whole = statistics.median(r[0] for r in runs)
             inside = statistics.median(r[1] for r in runs)
             steps, res = runs[-1][2], runs[-1][3]
             print(f"{C.short_name(seq):<22}{label:<15}{steps:>6}{whole:>12.3f}{inside:>11.3f}"
-                  f"{100 * res.lift:>9.1f}{100 * res.held_lift:>9.1f}{1000 * res.slip:>9.1f}{res.contacts:>6}")
+                  f"{100 * res.lift:>9.1f}{100 * res.held_lift:>9.1f}{1000 * res.slip:>9.1f}{res.contacts:>6}"
+                  f"{load.stop():>12.2f}")
 
     print()
     print(f"ratio_vs_mujoco: {mean_mj / mean_ours:.2f}")

@@ -99,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser(
         "evaluate", help="evaluate a policy zip or the reference replay",
         description="Evaluate a PPO zip (or a run directory: its best.zip, else last.zip), or 'reference' "
-                    "(replay of the episode's reference). Prints a markdown table (SR in %%, errors in cm).",
+                    "(replay of the episode's reference). Prints a markdown table (SR in %, errors in cm).",
     )
     e.add_argument("policy", help="policy .zip, run directory, or 'reference'")
     e.add_argument("--episodes", type=_positive_int, default=100)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from importlib import resources
+import importlib.util
 from pathlib import Path
 
 DATA_ENV_VAR = "VIVIDEX_DATA"
@@ -29,9 +29,10 @@ def resolve_data_dir(data_dir: str | os.PathLike | None = None) -> Path | None:
 
 def gymnasium_robotics_adroit_xml() -> Path | None:
     """``adroit_relocate.xml`` inside the installed gymnasium-robotics package, if installed."""
-    try:
-        root = resources.files("gymnasium_robotics")
-    except ModuleNotFoundError:
+    # find_spec locates the package without importing it (its import registers all its envs).
+    spec = importlib.util.find_spec("gymnasium_robotics")
+    if spec is None or not spec.submodule_search_locations:
         return None
-    path = Path(str(root)) / "envs" / "assets" / "adroit_hand" / "adroit_relocate.xml"
+    root = Path(list(spec.submodule_search_locations)[0])
+    path = root / "envs" / "assets" / "adroit_hand" / "adroit_relocate.xml"
     return path if path.exists() else None

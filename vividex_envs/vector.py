@@ -27,6 +27,7 @@ def make_batch(num_envs: int, seed: int = 0, num_threads: int = 0, **kwargs) -> 
         kwargs.pop("object", None), kwargs.pop("trajectory", None), kwargs.pop("data_dir", None),
         kwargs.pop("mode", "train"), kwargs.pop("stage", None), kwargs.pop("action_mode", "absolute"),
         kwargs.pop("residual_scale", None), kwargs.pop("reward", None), kwargs.pop("sim", None),
+        kwargs.pop("residual_finger_scale", None),
     )
     kwargs.pop("render_mode", None)
     if kwargs:
@@ -94,11 +95,12 @@ def make_sb3_vec_env(num_envs: int, seed: int = 0, num_threads: int = 0, **kwarg
 
         def __init__(self) -> None:
             self._batch = make_batch(num_envs, seed=seed, num_threads=num_threads, **kwargs)
-            self._seed = seed
-            self._seeds: list[int] | None = [seed + i for i in range(num_envs)]
             obs_space = spaces.Box(-np.inf, np.inf, (self._batch.observation_size,), np.float32)
             act_space = spaces.Box(-1.0, 1.0, (self._batch.action_size,), np.float32)
             super().__init__(num_envs, obs_space, act_space)
+            # After the base class, which resets its own seed list.
+            self._seed = seed
+            self._seeds: list[int] | None = [seed + i for i in range(num_envs)]
             self._actions = None
             self._ep_return = np.zeros(num_envs)
             self._ep_len = np.zeros(num_envs, dtype=np.int64)

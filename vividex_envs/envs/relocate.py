@@ -53,6 +53,7 @@ def env_kwargs(
     residual_scale: float | None,
     reward: dict[str, Any] | None,
     sim: dict[str, Any] | None,
+    residual_finger_scale: float | None = None,
 ) -> dict[str, Any]:
     """Keyword arguments of the Rust task, with paths resolved and defaults applied."""
     if mode not in ("train", "test"):
@@ -77,6 +78,7 @@ def env_kwargs(
         stage=int(stage),
         action_mode=action_mode,
         residual_scale=residual_scale,
+        residual_finger_scale=residual_finger_scale,
         reward=reward,
         sim=sim,
     )
@@ -96,7 +98,9 @@ class RelocateEnv(gym.Env):
     `Box(-1, 1, (30,), float32)`. With `action_mode="absolute"` (upstream) action `i` maps linearly
     onto actuator `i`'s control range as an absolute joint position target. With
     `action_mode="residual"` the target is the current reference target plus
-    `action * residual_scale * half range` (clipped to the range).
+    `action * bound * half range` (clipped to the range), with `bound = residual_scale` (default 0.1)
+    for the root and wrist and `residual_finger_scale` (default 0.75) for the fingers; zero actions
+    then replay the reference.
 
     | Num | Actuator | Joint | Control range | Unit |
     |-----|----------|-------|---------------|------|
@@ -180,7 +184,8 @@ class RelocateEnv(gym.Env):
     | `mode` | `"train"` | `"train"` (early termination) or `"test"` (fixed length) |
     | `stage` | 0 in train, 2 in test | augmentation stage |
     | `action_mode` | `"absolute"` | `"absolute"` (upstream) or `"residual"` |
-    | `residual_scale` | 0.1 | bound of residual actions, fraction of each half range |
+    | `residual_scale` | 0.1 | bound of root and wrist residuals, fraction of each half range |
+    | `residual_finger_scale` | 0.75 | bound of finger residuals, fraction of each half range |
     | `reward` | upstream | dict of reward options (see Rewards) |
     | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, ... |
     | `render_mode` | `None` | rendering is not available yet |
@@ -204,6 +209,7 @@ class RelocateEnv(gym.Env):
         stage: int | None = None,
         action_mode: str = "absolute",
         residual_scale: float | None = None,
+        residual_finger_scale: float | None = None,
         reward: dict[str, Any] | None = None,
         sim: dict[str, Any] | None = None,
         render_mode: str | None = None,
@@ -211,7 +217,8 @@ class RelocateEnv(gym.Env):
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not supported yet; use None")
         self.render_mode = render_mode
-        self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim)
+        self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,
+                                  residual_finger_scale)
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0)
         n_act, n_obs = self._task.action_size, self._task.observation_size
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), np.float32)
@@ -273,5 +280,5 @@ class RelocateEnv(gym.Env):
         self.__init__(
             object=k["object"], trajectory=k["trajectory"], data_dir=k["data_dir"], mode=k["mode"],
             stage=k["stage"], action_mode=k["action_mode"], residual_scale=k["residual_scale"],
-            reward=k["reward"], sim=k["sim"],
+            residual_finger_scale=k["residual_finger_scale"], reward=k["reward"], sim=k["sim"],
         )

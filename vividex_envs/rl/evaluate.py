@@ -253,11 +253,17 @@ def evaluate(
         print(f"vividex evaluate: note: {n}", file=sys.stderr)
 
     env = gym.make("ViViDex-Relocate-v0", **kw, data_dir=data, mode=mode, stage=stage)
+    torch_threads = None
     try:
         if is_ref:
             act: Any = "reference"
         else:
+            import torch
             from stable_baselines3 import PPO
+
+            # One observation at a time: more torch threads only add synchronisation (Preset.torch_threads).
+            torch_threads = torch.get_num_threads()
+            torch.set_num_threads(1)
 
             act = PPO.load(str(path), device="cpu")
             if act.observation_space.shape != env.observation_space.shape or act.action_space.shape != env.action_space.shape:
@@ -272,6 +278,10 @@ def evaluate(
         ref_source = env.unwrapped.reference_source
     finally:
         env.close()
+        if torch_threads is not None:
+            import torch
+
+            torch.set_num_threads(torch_threads)
     steps = sum(r["length"] for r in rows)
     result = {
         "policy": "reference" if is_ref else str(path),

@@ -36,8 +36,10 @@ class Preset:
     # --- environment (keyword arguments of make_sb3_vec_env / gym.make, minus data and mode) ---
     #: "absolute" (upstream: action i maps onto actuator i's control range) or "residual".
     action_mode: str = "absolute"
-    #: Residual bound as a fraction of each half range; None = the env default (0.1).
+    #: Residual bounds as fractions of each half range (action_mode="residual"): root and wrist,
+    #: fingers; None = the env defaults (0.1 and 0.75).
     residual_scale: float | None = None
+    residual_finger_scale: float | None = None
     #: Simulator overrides (None = upstream: timestep 0.0025 s, 10 substeps, 40 Hz control).
     sim: dict[str, Any] | None = None
     #: Reward overrides (None = upstream reward, see RelocateEnv's docstring).
@@ -46,6 +48,11 @@ class Preset:
     #: (0 = one per core).
     n_envs: int = 32
     num_threads: int = 0
+    #: torch intra-op threads during training. 1: torch's OpenMP threads and the Rust rayon threads
+    #: otherwise fight over the cores (measured on 2 cores, 16 envs: predict 29 ms and a 512-sample
+    #: gradient step 335 ms with 2 torch threads, 0.9 ms and 7 ms with 1); the MLPs are too small
+    #: to gain from more.
+    torch_threads: int = 1
 
     # --- PPO ---
     n_steps: int = 128  # per env and rollout
@@ -95,6 +102,7 @@ class Preset:
         return {
             "action_mode": self.action_mode,
             "residual_scale": self.residual_scale,
+            "residual_finger_scale": self.residual_finger_scale,
             "sim": None if self.sim is None else dict(self.sim),
             "reward": None if self.reward is None else dict(self.reward),
         }
@@ -175,12 +183,16 @@ FAST = Preset(
         "2-core laptop preset: residual actions around the reference, dt 0.005 x 5 substeps, "
         "16 x 64 rollouts, lr 3e-4, 10 epochs."
     ),
-    # Residual actions: the policy only learns a correction (bounded by residual_scale, 10% of each
-    # half range by default) to the reference's joint targets. With a zero mean action the episode
+    # Residual actions: the policy only learns a correction to the reference's joint targets, bounded
+    # by 30% of each half range for root and wrist (+-7.5 / 6 / 12 cm on the slides: the open-loop
+    # replay misses the pre-grasp pose by 9-10 cm because the kp 175 root servo lags the reference,
+    # so the policy must be able to lead it) and 75% for the fingers, which must be free to squeeze
+    # past the retargeted grasp (the scripted grasp check squeezes 1 rad). With a zero mean action the episode
     # starts as a replay of the reference, so exploration starts near a grasp instead of at qpos = 0;
     # this is what makes learning feasible within ~1e6 steps instead of upstream's 6e7+.
     action_mode="residual",
-    residual_scale=None,  # env default 0.1
+    residual_scale=0.3,
+    residual_finger_scale=0.75,
     # Same 25 ms control step as upstream with half the substeps: ~2x faster stepping (16 envs on
     # 2 cores: ~1100 vs ~540 steps/s). Grasps still hold: vividex_envs.grasp_check on the tomato soup
     # can lifts 10.2 cm with 1.5 mm slip and 0.95 mm penetration (default sim: 10.0 cm, 1.6 mm, 0.96 mm).
@@ -211,8 +223,9 @@ FAST = Preset(
     net_arch_vf=(256, 128),
     activation="tanh",
     ortho_init=True,
-    # std 0.37 of the residual bound (~3.7% of each half range): enough noise to find corrections
-    # without throwing the replayed grasp away (upstream's -1.6 is for absolute actions).
+    # std 0.37 of the residual bound (~3.7% of each root/wrist half range, ~28% for the fingers):
+    # enough noise to find corrections without throwing the replayed trajectory away (upstream's
+    # -1.6, std 0.2 of the full range, is for absolute actions).
     log_std_init=-1.0,
     adam_eps=1e-5,
     # Zero mean action = residual 0 = replay the reference (see action_mode).

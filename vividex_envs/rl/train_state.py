@@ -49,7 +49,7 @@ __all__ = ["train", "initial_action_mean", "make_model", "EVAL_COLUMNS"]
 #: Columns of eval.csv.
 EVAL_COLUMNS = ("step", *METRIC_KEYS, "return", "stage", "pregrasp_success", "max_lift", "wall_s")
 #: Env kwargs a user may set through ``extra_env_kwargs`` (data_dir / mode / stage are train's own).
-_ENV_KEYS = ("object", "trajectory", "action_mode", "residual_scale", "reward", "sim")
+_ENV_KEYS = ("object", "trajectory", "action_mode", "residual_scale", "residual_finger_scale", "reward", "sim")
 #: Seed base of the curriculum's stochastic episodes (apart from the evaluation seeds).
 _CURRICULUM_SEED = 1_000_000
 
@@ -185,18 +185,30 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
             print(msg, flush=True)
 
     class _Periodic(BaseCallback):
+        """Fires when the step count crosses a multiple of ``every``, checked at rollout starts (the
+        policy has then been updated on every step counted) and at the end of training."""
+
         every = 1
 
         def _on_training_start(self) -> None:
-            self._next = (self.num_timesteps // self.every + 1) * self.every
+            self._next = (self.model.num_timesteps // self.every + 1) * self.every
 
         def _on_step(self) -> bool:
-            if self.num_timesteps >= self._next:
-                self._next = (self.num_timesteps // self.every + 1) * self.every
+            return True
+
+        def _check(self) -> None:
+            n = self.model.num_timesteps
+            if n >= self._next:
+                self._next = (n // self.every + 1) * self.every
                 t0 = time.perf_counter()
                 self.fire()
                 state.overhead_s += time.perf_counter() - t0
-            return True
+
+        def _on_rollout_start(self) -> None:
+            self._check()
+
+        def _on_training_end(self) -> None:
+            self._check()
 
         def fire(self) -> None:
             raise NotImplementedError
@@ -208,7 +220,7 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
             self._acc: dict[str, list[float]] = {}
             self._t0 = time.perf_counter()
             self._o0 = state.overhead_s
-            self._n0 = self.num_timesteps
+            self._n0 = self.model.num_timesteps
             if getattr(self, "_train_t0", None) is not None:
                 state.train_s += self._t0 - self._train_t0
 
@@ -223,7 +235,7 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
         def _on_rollout_end(self) -> None:
             now = time.perf_counter()
             dt = now - self._t0 - (state.overhead_s - self._o0)
-            n = self.num_timesteps - self._n0
+            n = self.model.num_timesteps - self._n0
             state.sample_s += dt
             state.sample_steps += n
             self._train_t0 = now
@@ -255,7 +267,7 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
             t0 = time.perf_counter()
             rows = run_episodes(self._env, self.model, [eval_seed + k for k in range(eval_episodes)], deterministic=True)
             m = summarize(rows)
-            step = int(self.num_timesteps)
+            step = int(self.model.num_timesteps)
             row = {"step": step, **{k: m.get(k, float("nan")) for k in METRIC_KEYS}, "return": m["return"],
                    "stage": state.stage, "pregrasp_success": m.get("pregrasp_success", float("nan")),
                    "max_lift": m.get("max_lift", float("nan")), "wall_s": time.perf_counter() - t0}
@@ -285,8 +297,11 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
 
         def _on_training_end(self) -> None:
             # Always end on an evaluated policy (for best.zip and the learning curve).
-            if eval_episodes > 0 and state.last_eval_step != self.num_timesteps:
+            if eval_episodes > 0 and state.last_eval_step != self.model.num_timesteps:
+                t0 = time.perf_counter()
                 self.fire()
+                state.overhead_s += time.perf_counter() - t0
+                self._next = (self.model.num_timesteps // self.every + 1) * self.every
             if self._env is not None:
                 self._env.close()
 
@@ -308,7 +323,8 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
                                      stage=state.stage)
             self._env.unwrapped.set_stage(state.stage)
             n = curriculum["episodes"]
-            base = _CURRICULUM_SEED + (self.num_timesteps // self.every) * n
+            step = int(self.model.num_timesteps)
+            base = _CURRICULUM_SEED + (step // self.every) * n
             rows = run_episodes(self._env, self.model, [base + k for k in range(n)], deterministic=False)
             success = float(np.mean([r.get("pregrasp_success", 0.0) for r in rows]))
             old = state.stage
@@ -321,14 +337,15 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
                 w = csv.writer(f)
                 if new:
                     w.writerow(["step", "stage", "pregrasp_success", "new_stage"])
-                w.writerow([int(self.num_timesteps), old, success, state.stage])
+                w.writerow([step, old, success, state.stage])
             self.logger.record("curriculum/pregrasp_success", success)
             self.logger.record("curriculum/stage", state.stage)
-            self.logger.dump(int(self.num_timesteps))
-            say(f"[curriculum] step {self.num_timesteps:>9d}  pre-grasp success {100 * success:5.1f}% "
+            self.logger.dump(step)
+            say(f"[curriculum] step {step:>9d}  pre-grasp success {100 * success:5.1f}% "
                 f"({n} ep)  stage {old}" + (f" -> {state.stage}" if state.stage != old else ""))
 
         def _on_training_end(self) -> None:
+            super()._on_training_end()
             if self._env is not None:
                 self._env.close()
 
@@ -338,12 +355,16 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
         every = checkpoint_every
 
         def fire(self) -> None:
-            n = int(self.num_timesteps)
+            n = int(self.model.num_timesteps)
             state.save_policy(self.model, state.out / "checkpoints" / f"ppo_{n}.zip")
             state.save_policy(self.model, state.out / "last.zip")
             say(f"[checkpoint] step {n:>9d}  checkpoints/ppo_{n}.zip, last.zip")
 
     return CallbackList([RolloutMetricsCallback(), EvalCallback(), CurriculumCallback(), CheckpointCallback()])
+
+
+def _first(*values):
+    return next(v for v in values if v is not None)
 
 
 def _progress_available() -> bool:
@@ -431,19 +452,21 @@ def train(
             a Preset / name that differs from it is an error.
         total_steps: env steps to train to, counted over resumes (a resume trains the difference).
         out_dir: run directory (see the module docstring for its contents).
-        seed: seeds PPO (torch, numpy) and the training envs (env i gets seed + i).
+        seed: seeds PPO (torch, numpy) and the training envs (env i gets seed + i). On resume the
+            run's seed is used (offset by the step count, so the continuation sees new episodes).
         data_dir: data directory; None = ``$VIVIDEX_DATA``, else the built-in default env.
         trajectory: sequence name in ``<data_dir>/trajectories/ycb`` or an npz path; None = the
             object's first Protocol #1 sequence (with data) or the built-in reference.
         object: YCB object id or short name; None = from the trajectory.
         resume: continue ``out_dir/last.zip`` (timestep count, curriculum stage, eval history);
             starts fresh if there is no last.zip.
-        eval_every, eval_episodes: deterministic evaluation period / episodes (None = the preset's;
-            eval_episodes 0 disables evaluation).
+        eval_every, eval_episodes: deterministic evaluation period / episodes (None = on resume the
+            run's, else the preset's; eval_episodes 0 disables evaluation).
         progress: show SB3's tqdm/rich progress bar (if both are installed).
         extra_env_kwargs: further env kwargs (``reward``, ``sim``, ``residual_scale``, ...),
             overriding the preset's.
-        checkpoint_every, curriculum_every, curriculum_episodes: override the preset's.
+        checkpoint_every, curriculum_every, curriculum_episodes: override the preset's (or, on
+            resume, the run's).
         eval_seed: evaluation episode k is reset with seed ``eval_seed + k``.
         overwrite: allow starting a fresh run in a directory that already holds one.
         device: torch device (``"cpu"``).
@@ -454,7 +477,6 @@ def train(
         ValueError: bad arguments, or resume arguments contradicting the stored run.
     """
     from vividex_envs.paths import resolve_data_dir
-    from vividex_envs.vector import make_sb3_vec_env
 
     out = Path(out_dir).expanduser()
     total_steps = int(total_steps)
@@ -493,6 +515,13 @@ def train(
         side = json.loads(sidecar_path(last).read_text()) if sidecar_path(last).is_file() else {}
         stage = int(side.get("stage", 0))
         eval_seed = int(config.get("eval_seed", eval_seed))
+        done = int(side.get("num_timesteps", 0))
+        if done >= total_steps:
+            if verbose:
+                print(f"[train] {out} is already at step {done} >= {total_steps}: nothing to train", flush=True)
+            summary_path = out / "summary.json"
+            return json.loads(summary_path.read_text()) if summary_path.is_file() else {
+                "out_dir": str(out), "num_timesteps": done, "stage": stage, "steps_this_session": 0}
     else:
         p = get_preset(preset)
         env_kw = {**p.env_kwargs(), "object": object, "trajectory": _normalise_trajectory(trajectory), **extra}
@@ -501,13 +530,14 @@ def train(
         data = resolve_data_dir(data_dir)
         stage = 0
         config = {}
-    data_s = None if data is None else str(data)
-    eval_every = int(eval_every if eval_every is not None else p.eval_every)
-    eval_episodes = int(eval_episodes if eval_episodes is not None else p.eval_episodes)
-    checkpoint_every = int(checkpoint_every if checkpoint_every is not None else p.checkpoint_every)
+    # Periods: the argument, else (on resume) the run's stored value, else the preset's.
+    cur = config.get("curriculum", {})
+    eval_every = int(_first(eval_every, config.get("eval_every"), p.eval_every))
+    eval_episodes = int(_first(eval_episodes, config.get("eval_episodes"), p.eval_episodes))
+    checkpoint_every = int(_first(checkpoint_every, config.get("checkpoint_every"), p.checkpoint_every))
     curriculum = {
-        "every": int(curriculum_every if curriculum_every is not None else p.curriculum_every),
-        "episodes": int(curriculum_episodes if curriculum_episodes is not None else p.curriculum_episodes),
+        "every": int(_first(curriculum_every, cur.get("every"), p.curriculum_every)),
+        "episodes": int(_first(curriculum_episodes, cur.get("episodes"), p.curriculum_episodes)),
         "threshold": p.curriculum_threshold,
     }
     for name, v in (("eval_every", eval_every), ("checkpoint_every", checkpoint_every),
@@ -517,6 +547,22 @@ def train(
     if eval_episodes < 0:
         raise ValueError(f"eval_episodes must be >= 0, got {eval_episodes}")
 
+    import torch
+
+    torch_threads_before = torch.get_num_threads()
+    torch.set_num_threads(max(1, int(p.torch_threads)))  # see Preset.torch_threads
+    try:
+        return _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_steps, out, last,
+                      eval_every, eval_episodes, eval_seed, checkpoint_every, curriculum, progress, device, verbose)
+    finally:
+        torch.set_num_threads(torch_threads_before)
+
+
+def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_steps, out, last,
+           eval_every, eval_episodes, eval_seed, checkpoint_every, curriculum, progress, device, verbose):
+    from vividex_envs.vector import make_sb3_vec_env
+
+    data_s = None if data is None else str(data)
     # Build the env first: a bad trajectory / object / data dir fails here, before anything is written.
     venv = make_sb3_vec_env(p.n_envs, seed=seed, num_threads=p.num_threads, data_dir=data, mode="train",
                             stage=stage, **env_kw)
@@ -534,7 +580,8 @@ def train(
         config.setdefault("resumes", []).append(
             {"from_step": start, "total_steps": total_steps, "stage": stage, "time": time.strftime("%Y-%m-%d %H:%M:%S"),
              "data_dir": data_s, "versions": _versions()})
-        config["total_steps"] = total_steps
+        config.update(total_steps=total_steps, eval_every=eval_every, eval_episodes=eval_episodes,
+                      checkpoint_every=checkpoint_every, curriculum=curriculum)
     else:
         for stale in ("eval.csv", "curriculum.csv", "best.zip", "best.json", "summary.json", "learning_curve.png"):
             (out / stale).unlink(missing_ok=True)

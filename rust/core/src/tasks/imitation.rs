@@ -5,7 +5,7 @@
 //! [`ImitationTask::evaluate`] (errors, contacts, success) -> [`compute_reward`] (reads only the
 //! evaluation) -> [`ImitationTask::observation`].
 
-use super::params::{RewardParams, TaskParams, DEFAULT_RESIDUAL_SCALE};
+use super::params::{RewardParams, TaskParams, DEFAULT_RESIDUAL_FINGER_SCALE, DEFAULT_RESIDUAL_SCALE};
 use crate::error::{Result, VividexError};
 use crate::math::rot_z;
 use crate::model::adroit;
@@ -31,16 +31,28 @@ pub enum Mode {
 pub enum ActionMode {
     /// Upstream: a in [-1, 1] maps linearly onto each actuator's control range.
     Absolute,
-    /// target = reference target + a * scale * half range (clipped to the control range).
-    Residual { scale: f64 },
+    /// target = reference target + a * bound * half range (clipped to the control range), with
+    /// `bound = scale` for the arm (root and wrist) and `finger_scale` for the finger actuators.
+    Residual { scale: f64, finger_scale: f64 },
 }
 
 impl ActionMode {
-    /// Parses `"absolute"` or `"residual"`.
-    pub fn parse(name: &str, scale: Option<f64>) -> Result<Self> {
+    /// Parses `"absolute"` or `"residual"` (bounds default to [`DEFAULT_RESIDUAL_SCALE`] and
+    /// [`DEFAULT_RESIDUAL_FINGER_SCALE`]).
+    pub fn parse(name: &str, scale: Option<f64>, finger_scale: Option<f64>) -> Result<Self> {
+        for (what, v) in [("residual_scale", scale), ("residual_finger_scale", finger_scale)] {
+            if let Some(x) = v {
+                if !(x > 0.0 && x.is_finite()) {
+                    return Err(VividexError::Value(format!("{what} must be positive and finite, got {x}")));
+                }
+            }
+        }
         match name {
             "absolute" => Ok(ActionMode::Absolute),
-            "residual" => Ok(ActionMode::Residual { scale: scale.unwrap_or(DEFAULT_RESIDUAL_SCALE) }),
+            "residual" => Ok(ActionMode::Residual {
+                scale: scale.unwrap_or(DEFAULT_RESIDUAL_SCALE),
+                finger_scale: finger_scale.unwrap_or(DEFAULT_RESIDUAL_FINGER_SCALE),
+            }),
             other => Err(VividexError::unknown("action_mode", other, &["absolute", "residual"])),
         }
     }
@@ -309,12 +321,13 @@ impl ImitationTask {
                     ((c - 0.5 * (lo + hi)) / (0.5 * (hi - lo))).clamp(-1.0, 1.0)
                 })
                 .collect(),
-            ActionMode::Residual { scale } => {
+            ActionMode::Residual { .. } => {
                 let base = self.reference_ctrl(t);
                 acts.iter()
                     .zip(ctrl)
                     .zip(base)
-                    .map(|((a, c), b)| ((c - b) / (scale * 0.5 * (a.ctrlrange.1 - a.ctrlrange.0))).clamp(-1.0, 1.0))
+                    .enumerate()
+                    .map(|(i, ((a, c), b))| ((c - b) / (self.residual_bound(i) * 0.5 * (a.ctrlrange.1 - a.ctrlrange.0))).clamp(-1.0, 1.0))
                     .collect()
             }
         }
@@ -336,14 +349,31 @@ impl ImitationTask {
                     0.5 * (lo + hi) + x.clamp(-1.0, 1.0) * 0.5 * (hi - lo)
                 })
                 .collect(),
-            ActionMode::Residual { scale } => {
+            ActionMode::Residual { .. } => {
                 let base = self.reference_ctrl(self.state.t);
                 acts.iter()
                     .zip(action)
                     .zip(base)
-                    .map(|((a, x), b)| b + x.clamp(-1.0, 1.0) * scale * 0.5 * (a.ctrlrange.1 - a.ctrlrange.0))
+                    .enumerate()
+                    .map(|(i, ((a, x), b))| b + x.clamp(-1.0, 1.0) * self.residual_bound(i) * 0.5 * (a.ctrlrange.1 - a.ctrlrange.0))
                     .collect()
             }
+        }
+    }
+
+    /// Residual bound of actuator `i` (fraction of its half range): arm (root and wrist joints,
+    /// names `AR*`/`WR*`) or finger.
+    fn residual_bound(&self, i: usize) -> f64 {
+        match self.config.action_mode {
+            ActionMode::Residual { scale, finger_scale } => {
+                let joint = &self.scene.robot.joints[self.scene.robot.actuators[i].joint].1.name;
+                if joint.starts_with("AR") || joint.starts_with("WR") {
+                    scale
+                } else {
+                    finger_scale
+                }
+            }
+            ActionMode::Absolute => 1.0,
         }
     }
 

@@ -117,5 +117,10 @@ impl TaskParams {
     }
 }
 
-/// Residual action mode: default bound of the residual, as a fraction of each actuator's half range.
+/// Residual action mode: default bound of the arm (root and wrist) residual, as a fraction of each
+/// actuator's half range (ours: +-2.5 cm / 2 cm / 4 cm on the root slides, enough to cancel the
+/// root servo lag that makes the open-loop replay fail).
 pub const DEFAULT_RESIDUAL_SCALE: f64 = 0.1;
+/// Default bound of the finger residual (ours: +-0.6 rad on the flexion joints, enough to squeeze
+/// past the reference grasp as the scripted grasp check needs).
+pub const DEFAULT_RESIDUAL_FINGER_SCALE: f64 = 0.75;
