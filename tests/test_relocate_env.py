@@ -37,7 +37,18 @@ def rollout(env, seed, steps=30, action_seed=0):
     return np.stack(out), np.array(rewards)
 
 
-def test_make_without_prior_import_and_without_data():
+def test_make_without_prior_import_in_a_fresh_interpreter():
+    import subprocess
+    import sys
+
+    code = ("import gymnasium as gym; env = gym.make('vividex_envs:ViViDex-Relocate-v0'); "
+            "obs, _ = env.reset(seed=0); print(obs.shape)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "(346,)"
+
+
+def test_make_without_data():
     env = gym.make("vividex_envs:ViViDex-Relocate-v0")
     obs, info = env.reset(seed=0)
     assert obs.shape == (346,) and obs.dtype == np.float32

@@ -65,6 +65,8 @@ class Preset:
     gamma: float = 0.95
     gae_lambda: float = 0.95
     clip_range: float = 0.2
+    #: SB3 early stop of the epochs when the approximate KL exceeds 1.5 x target_kl (None: off).
+    target_kl: float | None = None
     ent_coef: float = 0.001
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5  # SB3 default, upstream does not change it
@@ -199,18 +201,20 @@ FAST = Preset(
     sim={"timestep": 0.005, "substeps": 5},
     reward=None,
     # 16 envs fit 2 cores well (the Rust batch steps them on 2 rayon threads; more envs just lengthen
-    # each vec step); 64 steps per env keeps rollouts short (1024 steps) so updates come often.
+    # each vec step).
     n_envs=16,
     num_threads=2,
-    n_steps=64,
-    # 2 minibatches x 10 epochs = 20 gradient steps per 1024-step rollout: more sample reuse than
-    # upstream (5 epochs of 256) since env steps, not gradient steps, are the scarce resource here.
+    n_steps=128,
+    # 4 minibatches x up to 10 epochs per 2048-step rollout: more sample reuse than upstream (5 epochs
+    # of 256) since env steps, not gradient steps, are the scarce resource here; target_kl stops the
+    # epochs early (a first run at lr 3e-4 without it reached approx_kl 0.16, clip fraction 0.53).
     batch_size=512,
     n_epochs=10,
-    # 3e-4 (the SB3/Adam default) instead of 1e-5: upstream's rate is tuned for 3e8 steps; ours must
+    target_kl=0.03,
+    # 2e-4 (near the SB3/Adam default 3e-4) instead of 1e-5: upstream's rate is tuned for 3e8 steps; ours must
     # move in 1e6. Constant by default so that resuming to a larger --steps keeps the same rate;
     # set lr_schedule="linear" for a decay to 0 over the run.
-    learning_rate=3e-4,
+    learning_rate=2e-4,
     lr_schedule="constant",
     # Same discounting as upstream: 60-step episodes, gamma 0.95 -> ~20-step horizon.
     gamma=0.95,

@@ -134,7 +134,7 @@ def make_model(preset: Preset, venv, seed: int, tensorboard_log: str | None, dat
     model = PPO(
         "MlpPolicy", venv, learning_rate=lr, n_steps=preset.n_steps, batch_size=preset.batch_size,
         n_epochs=preset.n_epochs, gamma=preset.gamma, gae_lambda=preset.gae_lambda,
-        clip_range=preset.clip_range, ent_coef=preset.ent_coef, vf_coef=preset.vf_coef,
+        clip_range=preset.clip_range, target_kl=preset.target_kl, ent_coef=preset.ent_coef, vf_coef=preset.vf_coef,
         max_grad_norm=preset.max_grad_norm, policy_kwargs=policy_kwargs, tensorboard_log=tensorboard_log,
         verbose=0, seed=seed, device=device,
     )
