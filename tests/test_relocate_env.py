@@ -192,6 +192,22 @@ def test_stage_augmentation(data_dir):
     assert len({round(float(p[1]), 6) for p, _ in pos[2]}) > 1  # y varies
 
 
+@pytest.mark.parametrize("stage", [1, 2])
+def test_augmented_hand_reference_is_consistent(data_dir, stage):
+    """Rotated/translated root joints put the hand where the transformed keypoints are: FK of the
+    episode qpos reproduces the episode jpos (pre-grasp window and manipulation, waypoints included)."""
+    from vividex_envs import _vividex
+
+    env = real_env(data_dir, stage=stage)
+    bodies = ["palm", "thdistal_point", "ffdistal_point", "mfdistal_point", "rfdistal_point", "lfdistal_point"]
+    for seed in range(3):
+        env.reset(seed=seed)
+        ref = env.unwrapped.episode_reference()
+        for q, j in [(ref["pre_qpos"], ref["pre_jpos"]), (ref["qpos"], ref["jpos"])]:
+            fk = _vividex.forward_kinematics(np.asarray(q), bodies, data_dir=str(data_dir))
+            assert np.abs(fk - j).max() < 1e-4
+
+
 def test_reference_tail_ends_at_goal(data_dir):
     env = real_env(data_dir, stage=2)
     env.reset(seed=5)

@@ -336,7 +336,8 @@ impl TaskEnv {
         PyArray1::from_slice(py, self.task.episode.goal.as_slice())
     }
 
-    /// The episode's manipulation reference: dict of object_pos (L,3), object_quat (L,4), jpos (L,6,3).
+    /// The episode's reference: object_pos (L,3), object_quat (L,4), qpos (L,30), jpos (L,6,3), and
+    /// the pre-grasp window's pre_qpos (P,30) and pre_jpos (P,6,3), goal (3,).
     fn episode_reference<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let e = &self.task.episode;
         let d = PyDict::new(py);
@@ -347,6 +348,10 @@ impl TaskEnv {
         d.set_item("object_quat", PyArray2::from_vec2(py, &quat).map_err(|x| PyRuntimeError::new_err(x.to_string()))?)?;
         d.set_item("qpos", PyArray2::from_vec2(py, &e.qpos).map_err(|x| PyRuntimeError::new_err(x.to_string()))?)?;
         d.set_item("pre_qpos", PyArray2::from_vec2(py, &pre).map_err(|x| PyRuntimeError::new_err(x.to_string()))?)?;
+        let jpos: Vec<Vec<Vec<f64>>> = e.jpos.iter().map(|f| f.iter().map(|p| p.as_slice().to_vec()).collect()).collect();
+        d.set_item("jpos", PyArray3::from_vec3(py, &jpos).map_err(|x| PyRuntimeError::new_err(x.to_string()))?)?;
+        let pre_jpos: Vec<Vec<Vec<f64>>> = e.pre_jpos.iter().map(|f| f.iter().map(|p| p.as_slice().to_vec()).collect()).collect();
+        d.set_item("pre_jpos", PyArray3::from_vec3(py, &pre_jpos).map_err(|x| PyRuntimeError::new_err(x.to_string()))?)?;
         d.set_item("pregrasp_steps", e.pregrasp_steps())?;
         d.set_item("goal", PyArray1::from_slice(py, e.goal.as_slice()))?;
         Ok(d)

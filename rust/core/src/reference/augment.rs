@@ -38,6 +38,11 @@ pub struct RootFrame {
 }
 
 impl RootFrame {
+    /// The frame of a robot's root body (the Adroit forearm) at zero joints.
+    pub fn of(robot: &crate::model::robot::Robot) -> Self {
+        RootFrame { base: robot.base * crate::model::robot::body_local(&robot.bodies[0]) }
+    }
+
     /// World position and orientation of the forearm for the first 6 joints.
     pub fn world_pose(&self, q: &[f64]) -> (Vector3<f64>, UnitQuaternion<f64>) {
         let p = self.base.translation.vector + self.base.rotation * Vector3::new(q[0], q[1], q[2]);

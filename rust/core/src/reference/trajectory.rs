@@ -1,6 +1,7 @@
 //! Reference trajectories: the npz format of `trajectories/ycb` (spec section 1), validated, split at
 //! `pregrasp_step` and canonicalised as upstream (`hand_imitation/env/models/reference.py`).
 
+use super::augment::RootFrame;
 use super::npz::{read_npz, write_npz, NpyArray};
 use crate::error::{Result, VividexError};
 use crate::math::quat_wxyz;
@@ -171,18 +172,24 @@ pub struct Reference {
 
 impl Reference {
     /// Splits at `pregrasp_step` and subtracts the first manipulation-frame object xy from every
-    /// object and hand position. The Adroit root joints move with it: ARTx is world -x and ARTz
-    /// world +y, so `qpos[0] += x0`, `qpos[2] -= y0`.
-    pub fn from_trajectory(t: &Trajectory) -> Self {
+    /// object and hand position. The Adroit root joints move with it: upstream uses ARTx = world -x
+    /// and ARTz = world +y (`qpos[0] += x0`, `qpos[2] -= y0`); with `root` given the shift is mapped
+    /// through the forearm's exact frame instead (its MJCF euler `-1.57 0 3.14` is 1.6 mrad off
+    /// those axes, which leaves the upstream hand keypoints up to 0.2 mm off the shifted joints).
+    pub fn from_trajectory(t: &Trajectory, root: Option<&RootFrame>) -> Self {
         let p = t.pregrasp_step;
         let x0 = t.object_translation[p].x;
         let y0 = t.object_translation[p].y;
         let shift = Vector3::new(x0, y0, 0.0);
         let canon_q = |q: &Vec<f64>| {
             let mut q = q.clone();
-            if q.len() >= 3 {
-                q[0] += x0;
-                q[2] -= y0;
+            match root {
+                Some(r) if q.len() >= 6 => r.translate(&mut q, &(-shift)),
+                _ if q.len() >= 3 => {
+                    q[0] += x0;
+                    q[2] -= y0;
+                }
+                _ => {}
             }
             q
         };

@@ -6,6 +6,7 @@ use crate::builtin;
 use crate::error::{Result, VividexError};
 use crate::model::objects::{self, ObjectSpec};
 use crate::model::{adroit, robot::Robot};
+use crate::reference::augment::RootFrame;
 use crate::reference::{Reference, Trajectory};
 use crate::sim::SimConfig;
 use std::path::{Path, PathBuf};
@@ -114,6 +115,7 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
     }
     let robot = Arc::new(load_robot(spec.data_dir.as_deref(), spec.gym_adroit_xml.as_deref())?);
     let data = spec.data_dir.as_deref();
+    let root = RootFrame::of(&robot);
     let object_id = match &spec.object {
         Some(o) => Some(objects::resolve_object_id(o, data)?),
         None => None,
@@ -134,7 +136,7 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
                 Some(d) => objects::load_from_data(d, &id)?,
                 None => objects::builtin(&id)?,
             };
-            (object, Reference::from_trajectory(&t))
+            (object, Reference::from_trajectory(&t, Some(&root)))
         }
         None => {
             let id = object_id.unwrap_or_else(|| "006_mustard_bottle".into());
@@ -143,7 +145,7 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
                 None => objects::builtin(&id)?,
             };
             let t = builtin::default_reference(&robot, &object)?;
-            (object, Reference::from_trajectory(&t))
+            (object, Reference::from_trajectory(&t, Some(&root)))
         }
     };
     let config = TaskConfig {

@@ -228,7 +228,7 @@ impl ImitationTask {
             }
         }
         let hand = hand_index(&robot)?;
-        let root = RootFrame { base: robot.base * crate::model::robot::body_local(&robot.bodies[0]) };
+        let root = RootFrame::of(&robot);
         let scene = Scene::new(robot, Some(object), config.sim.clone())?;
         let initial = scene.snapshot();
         let mut task = ImitationTask {
