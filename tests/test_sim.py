@@ -64,12 +64,19 @@ def test_non_finite_targets_raise(data_dir):
         sim.set_qpos(np.full(30, np.inf))
 
 
-GRASP_OBJECTS = ["006_mustard_bottle", "005_tomato_soup_can"]
+#: One real sequence per object. For the sugar box, the paper's third sequence (subject 01): the
+#: Protocol #1 one (subject 06) pinches the box low and it tips out (strict xfail below).
+GRASP_SEQUENCES = {
+    "006_mustard_bottle": PROTOCOL1["006_mustard_bottle"],
+    "005_tomato_soup_can": PROTOCOL1["005_tomato_soup_can"],
+    "004_sugar_box": "ycb-004_sugar_box-20200709-subject-01-20200709_142553",
+}
+GRASP_OBJECTS = sorted(GRASP_SEQUENCES)
 
 
 @pytest.mark.parametrize("obj", GRASP_OBJECTS)
 def test_scripted_grasp_lifts_holds_and_carries(data_dir, obj):
-    r = scripted_grasp(traj_path(data_dir, PROTOCOL1[obj]), str(data_dir))
+    r = scripted_grasp(traj_path(data_dir, GRASP_SEQUENCES[obj]), str(data_dir))
     assert r.finite
     assert r.lift >= 0.099, f"lifted only {r.lift:.3f} m"
     assert r.held_lift >= 0.095, f"dropped to {r.held_lift:.3f} m after hold and carry"
@@ -80,7 +87,7 @@ def test_scripted_grasp_lifts_holds_and_carries(data_dir, obj):
 
 @pytest.mark.xfail(strict=True, reason="known: the sugar box (0.90 kg, 17.5 cm tall) tips out of the "
                    "scripted pinch of sequence 20200918_113441; see docs/physics.md")
-def test_scripted_grasp_sugar_box(data_dir):
+def test_scripted_grasp_sugar_box_protocol1_sequence(data_dir):
     r = scripted_grasp(traj_path(data_dir, PROTOCOL1["004_sugar_box"]), str(data_dir))
     assert r.lift >= 0.099 and r.held_lift >= 0.095 and r.slip < 0.01
 
@@ -88,5 +95,5 @@ def test_scripted_grasp_sugar_box(data_dir):
 @pytest.mark.parametrize("obj", GRASP_OBJECTS)
 def test_grasp_also_holds_at_5ms_x5_substeps(data_dir, obj):
     """The faster setting used by the 'fast' training preset keeps the grasp."""
-    r = scripted_grasp(traj_path(data_dir, PROTOCOL1[obj]), str(data_dir), {"timestep": 0.005, "substeps": 5})
+    r = scripted_grasp(traj_path(data_dir, GRASP_SEQUENCES[obj]), str(data_dir), {"timestep": 0.005, "substeps": 5})
     assert r.lift >= 0.099 and r.held_lift >= 0.095 and r.slip < 0.01 and r.penetration < 0.003
