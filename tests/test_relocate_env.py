@@ -224,6 +224,27 @@ def test_residual_reference_actions_are_zero(data_dir):
     assert np.abs(acts).max() < 1e-9
 
 
+def test_grasp_squeeze_flexes_reference_fingers_in_manipulation(data_dir):
+    from vividex_envs import _vividex
+
+    names = _vividex.Simulator(data_dir=str(data_dir)).joint_names
+    plain = real_env(data_dir, mode="test")
+    squeezed = real_env(data_dir, mode="test", grasp_squeeze=0.5)
+    plain.reset(seed=0)
+    squeezed.reset(seed=0)
+    a, b = plain.unwrapped.reference_actions(), squeezed.unwrapped.reference_actions()
+    p = plain.unwrapped.episode_reference()["pregrasp_steps"]
+    np.testing.assert_array_equal(a[: p - 1], b[: p - 1])  # pre-grasp untouched
+    ffj2, thj0 = names.index("FFJ2"), names.index("THJ0")
+    assert np.all(b[p:, ffj2] >= a[p:, ffj2]) and np.any(b[p:, ffj2] > a[p:, ffj2])
+    assert np.all(b[p:, thj0] <= a[p:, thj0])
+    res = real_env(data_dir, action_mode="residual", grasp_squeeze=1.0)
+    res.reset(seed=0)
+    assert np.abs(res.unwrapped.reference_actions()).max() < 1e-9  # residual 0 = squeezed reference
+    with pytest.raises(ValueError, match="grasp_squeeze"):
+        real_env(data_dir, grasp_squeeze=float("nan"))
+
+
 def test_pickle_round_trip(data_dir):
     env = real_env(data_dir).unwrapped
     clone = pickle.loads(pickle.dumps(env))

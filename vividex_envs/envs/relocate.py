@@ -54,6 +54,7 @@ def env_kwargs(
     reward: dict[str, Any] | None,
     sim: dict[str, Any] | None,
     residual_finger_scale: float | None = None,
+    grasp_squeeze: float = 0.0,
 ) -> dict[str, Any]:
     """Keyword arguments of the Rust task, with paths resolved and defaults applied."""
     if mode not in ("train", "test"):
@@ -79,6 +80,7 @@ def env_kwargs(
         action_mode=action_mode,
         residual_scale=residual_scale,
         residual_finger_scale=residual_finger_scale,
+        grasp_squeeze=float(grasp_squeeze),
         reward=reward,
         sim=sim,
     )
@@ -186,6 +188,7 @@ class RelocateEnv(gym.Env):
     | `action_mode` | `"absolute"` | `"absolute"` (upstream) or `"residual"` |
     | `residual_scale` | 0.1 | bound of root and wrist residuals, fraction of each half range |
     | `residual_finger_scale` | 0.75 | bound of finger residuals, fraction of each half range |
+    | `grasp_squeeze` | 0.0 | rad added to the reference's finger targets (`*J2`, `THJ3`, `-THJ0`) from the end of the pre-grasp on: the retargeted reference barely presses on the object (docs/physics.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
     | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, ... |
     | `render_mode` | `None` | rendering is not available yet |
@@ -210,6 +213,7 @@ class RelocateEnv(gym.Env):
         action_mode: str = "absolute",
         residual_scale: float | None = None,
         residual_finger_scale: float | None = None,
+        grasp_squeeze: float = 0.0,
         reward: dict[str, Any] | None = None,
         sim: dict[str, Any] | None = None,
         render_mode: str | None = None,
@@ -218,7 +222,7 @@ class RelocateEnv(gym.Env):
             raise ValueError(f"render_mode {render_mode!r} is not supported yet; use None")
         self.render_mode = render_mode
         self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,
-                                  residual_finger_scale)
+                                  residual_finger_scale, grasp_squeeze)
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0)
         n_act, n_obs = self._task.action_size, self._task.observation_size
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), np.float32)
@@ -280,5 +284,6 @@ class RelocateEnv(gym.Env):
         self.__init__(
             object=k["object"], trajectory=k["trajectory"], data_dir=k["data_dir"], mode=k["mode"],
             stage=k["stage"], action_mode=k["action_mode"], residual_scale=k["residual_scale"],
-            residual_finger_scale=k["residual_finger_scale"], reward=k["reward"], sim=k["sim"],
+            residual_finger_scale=k["residual_finger_scale"], grasp_squeeze=k["grasp_squeeze"],
+            reward=k["reward"], sim=k["sim"],
         )

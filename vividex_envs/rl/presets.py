@@ -40,6 +40,8 @@ class Preset:
     #: fingers; None = the env defaults (0.1 and 0.75).
     residual_scale: float | None = None
     residual_finger_scale: float | None = None
+    #: rad of extra finger flexion on the reference during manipulation (env `grasp_squeeze`).
+    grasp_squeeze: float = 0.0
     #: Simulator overrides (None = upstream: timestep 0.0025 s, 10 substeps, 40 Hz control).
     sim: dict[str, Any] | None = None
     #: Reward overrides (None = upstream reward, see RelocateEnv's docstring).
@@ -105,6 +107,7 @@ class Preset:
             "action_mode": self.action_mode,
             "residual_scale": self.residual_scale,
             "residual_finger_scale": self.residual_finger_scale,
+            "grasp_squeeze": self.grasp_squeeze,
             "sim": None if self.sim is None else dict(self.sim),
             "reward": None if self.reward is None else dict(self.reward),
         }
@@ -195,6 +198,10 @@ FAST = Preset(
     action_mode="residual",
     residual_scale=0.3,
     residual_finger_scale=0.75,
+    # The reference's own finger targets squeeze too little to lift (docs/physics.md: ~8 N in all);
+    # a first 0.8M-step run without this learned the pre-grasp but stayed in contact on the table
+    # (contact reward) instead of lifting. +1 rad on *J2 / THJ3 / -THJ0 is the scripted grasp's squeeze.
+    grasp_squeeze=1.0,
     # Same 25 ms control step as upstream with half the substeps: ~2x faster stepping (16 envs on
     # 2 cores: ~1100 vs ~540 steps/s). Grasps still hold: vividex_envs.grasp_check on the tomato soup
     # can lifts 10.2 cm with 1.5 mm slip and 0.95 mm penetration (default sim: 10.0 cm, 1.6 mm, 0.96 mm).

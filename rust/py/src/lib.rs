@@ -61,6 +61,7 @@ fn make_spec(
     action_mode: &str,
     residual_scale: Option<f64>,
     residual_finger_scale: Option<f64>,
+    grasp_squeeze: f64,
     reward: Option<&Bound<'_, PyDict>>,
     sim: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<EnvSpec> {
@@ -78,6 +79,7 @@ fn make_spec(
         mode,
         stage,
         action_mode: ActionMode::parse(action_mode, residual_scale, residual_finger_scale).map_err(to_py)?,
+        grasp_squeeze,
         ..Default::default()
     };
     if let Some(r) = reward {
@@ -206,7 +208,7 @@ struct TaskEnv {
 #[pymethods]
 impl TaskEnv {
     #[new]
-    #[pyo3(signature = (task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, reward=None, sim=None, seed=0))]
+    #[pyo3(signature = (task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         task: &str,
@@ -219,12 +221,13 @@ impl TaskEnv {
         action_mode: &str,
         residual_scale: Option<f64>,
         residual_finger_scale: Option<f64>,
+        grasp_squeeze: f64,
         reward: Option<&Bound<'_, PyDict>>,
         sim: Option<&Bound<'_, PyDict>>,
         seed: u64,
     ) -> PyResult<Self> {
         guard(|| {
-            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, reward, sim)?;
+            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim)?;
             let assets = Arc::new(build_assets(&spec).map_err(to_py)?);
             let task = assets.instantiate(seed).map_err(to_py)?;
             Ok(TaskEnv { assets, task })
@@ -373,7 +376,7 @@ struct BatchEnv {
 #[pymethods]
 impl BatchEnv {
     #[new]
-    #[pyo3(signature = (num_envs, task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, reward=None, sim=None, seed=0, num_threads=0))]
+    #[pyo3(signature = (num_envs, task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, num_threads=0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
@@ -387,6 +390,7 @@ impl BatchEnv {
         action_mode: &str,
         residual_scale: Option<f64>,
         residual_finger_scale: Option<f64>,
+        grasp_squeeze: f64,
         reward: Option<&Bound<'_, PyDict>>,
         sim: Option<&Bound<'_, PyDict>>,
         seed: u64,
@@ -396,7 +400,7 @@ impl BatchEnv {
             if num_envs == 0 {
                 return Err(PyValueError::new_err("num_envs must be >= 1"));
             }
-            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, reward, sim)?;
+            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim)?;
             let assets = build_assets(&spec).map_err(to_py)?;
             let tasks = (0..num_envs)
                 .map(|i| assets.instantiate(seed + i as u64))

@@ -29,6 +29,8 @@ pub struct EnvSpec {
     pub action_mode: ActionMode,
     pub reward: RewardParams,
     pub sim: SimConfig,
+    /// See [`TaskConfig::grasp_squeeze`].
+    pub grasp_squeeze: f64,
 }
 
 impl Default for EnvSpec {
@@ -44,6 +46,7 @@ impl Default for EnvSpec {
             action_mode: ActionMode::Absolute,
             reward: RewardParams::default(),
             sim: SimConfig::default(),
+            grasp_squeeze: 0.0,
         }
     }
 }
@@ -155,6 +158,7 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
         stage: spec.stage,
         action_mode: spec.action_mode,
         sim: spec.sim.clone(),
+        grasp_squeeze: spec.grasp_squeeze,
     };
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
 }

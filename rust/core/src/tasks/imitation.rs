@@ -5,7 +5,7 @@
 //! [`ImitationTask::evaluate`] (errors, contacts, success) -> [`compute_reward`] (reads only the
 //! evaluation) -> [`ImitationTask::observation`].
 
-use super::params::{RewardParams, TaskParams, DEFAULT_RESIDUAL_FINGER_SCALE, DEFAULT_RESIDUAL_SCALE};
+use super::params::{RewardParams, TaskParams, DEFAULT_RESIDUAL_FINGER_SCALE, DEFAULT_RESIDUAL_SCALE, SQUEEZE_JOINTS};
 use crate::error::{Result, VividexError};
 use crate::math::rot_z;
 use crate::model::adroit;
@@ -77,6 +77,9 @@ pub struct TaskConfig {
     pub stage: u8,
     pub action_mode: ActionMode,
     pub sim: SimConfig,
+    /// Extra flexion (rad) added to the reference's finger targets during manipulation
+    /// ([`super::params::SQUEEZE_JOINTS`]); 0 = the reference as retargeted (upstream).
+    pub grasp_squeeze: f64,
 }
 
 /// The reward and its terms (they sum to `total`).
@@ -215,6 +218,9 @@ pub fn observation_size(robot_dof: usize, points: usize) -> usize {
 impl ImitationTask {
     /// Builds the scene and the task.
     pub fn new(robot: Arc<Robot>, object: ObjectSpec, reference: Arc<Reference>, config: TaskConfig, seed: u64) -> Result<Self> {
+        if !config.grasp_squeeze.is_finite() || config.grasp_squeeze.abs() > 2.0 {
+            return Err(VividexError::Value(format!("grasp_squeeze must lie in [-2, 2] rad, got {}", config.grasp_squeeze)));
+        }
         if config.stage > 2 {
             return Err(VividexError::Value(format!("stage must be 0, 1 or 2, got {}", config.stage)));
         }
@@ -296,6 +302,15 @@ impl ImitationTask {
     /// Servo targets that replay the reference at episode step `t` (before the step).
     pub fn reference_ctrl(&self, t: usize) -> Vec<f64> {
         let q = self.reference_qpos(t);
+        if self.config.grasp_squeeze != 0.0 && t + 1 >= self.episode.pregrasp_steps() {
+            let mut q = q.clone();
+            for &(joint, sign) in SQUEEZE_JOINTS.iter() {
+                if let Some(i) = self.scene.robot.joint_index(joint) {
+                    q[i] += sign * self.config.grasp_squeeze;
+                }
+            }
+            return self.scene.ctrl_for_qpos(&q);
+        }
         self.scene.ctrl_for_qpos(q)
     }
 

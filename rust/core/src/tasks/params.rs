@@ -124,3 +124,10 @@ pub const DEFAULT_RESIDUAL_SCALE: f64 = 0.1;
 /// Default bound of the finger residual (ours: +-0.6 rad on the flexion joints, enough to squeeze
 /// past the reference grasp as the scripted grasp check needs).
 pub const DEFAULT_RESIDUAL_FINGER_SCALE: f64 = 0.75;
+
+/// Joints that `grasp_squeeze` flexes past the reference during manipulation, with the closing
+/// direction. Ours (docs/physics.md): the retargeted reference interpenetrates the object, so its
+/// finger targets press with only ~8 N in all; flexing the proximal joints and the thumb 1 rad
+/// further gives 30-45 N and lets the scripted grasp lift 10 cm.
+pub const SQUEEZE_JOINTS: [(&str, f64); 6] =
+    [("FFJ2", 1.0), ("MFJ2", 1.0), ("RFJ2", 1.0), ("LFJ2", 1.0), ("THJ3", 1.0), ("THJ0", -1.0)];
