@@ -52,6 +52,16 @@ def test_snapshot_restores_exactly(data_dir):
     np.testing.assert_array_equal(a[1], b[1])
 
 
+def test_goal_marker_never_collides(data_dir):
+    sim = _vividex.Simulator(object="005_tomato_soup_can", data_dir=str(data_dir))
+    sim.step(4)
+    pos, quat = sim.object_pose()
+    sim.set_marker(sim.object_com())  # right inside the resting can
+    sim.step(40)
+    assert not sim.marker_touched()
+    np.testing.assert_allclose(sim.object_pose()[0], pos, atol=1e-4)  # the can does not notice it
+
+
 def test_non_finite_targets_raise(data_dir):
     sim = _vividex.Simulator(data_dir=str(data_dir))
     bad = np.zeros(30)

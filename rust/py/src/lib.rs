@@ -735,6 +735,21 @@ impl Simulator {
             .collect()
     }
 
+    /// Moves the goal marker (visual only).
+    fn set_marker(&mut self, pos: PyReadonlyArray1<f64>) -> PyResult<()> {
+        let p = pos.as_slice()?;
+        if p.len() != 3 || p.iter().any(|x| !x.is_finite()) {
+            return Err(PyValueError::new_err("marker position needs 3 finite numbers"));
+        }
+        self.scene.set_marker(&rapier3d::na::Vector3::new(p[0], p[1], p[2]));
+        Ok(())
+    }
+
+    /// Whether anything touches the goal marker (never).
+    fn marker_touched(&self) -> bool {
+        self.scene.marker_touched()
+    }
+
     fn robot_touches_object(&self) -> bool {
         self.scene.robot_touches_object()
     }

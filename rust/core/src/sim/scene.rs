@@ -29,6 +29,9 @@ const GROUP_OBJECT: Group = Group::GROUP_2;
 /// Collision group of the table.
 const GROUP_TABLE: Group = Group::GROUP_3;
 
+/// Radius of the goal marker sphere (m); it is drawn, never simulated.
+const MARKER_RADIUS: f64 = 0.02;
+
 /// Mass (kg) and principal inertia (kg m^2) of the massless spacer links of multi-joint bodies.
 const SPACER_MASS: f64 = 1e-3;
 const SPACER_INERTIA: f64 = 1e-7;
@@ -133,6 +136,8 @@ pub struct Scene {
     /// Every robot collider.
     pub robot_colliders: Vec<ColliderHandle>,
     pub table: ColliderHandle,
+    /// The goal marker: a visual-only sphere on a kinematic body, in no collision group.
+    pub marker: RigidBodyHandle,
     pub object: Option<ObjectHandles>,
     /// Per actuator: qpos index, kp.
     actuator_dof: Vec<(usize, f64)>,
@@ -375,6 +380,18 @@ impl Scene {
             None => None,
         };
 
+        // Goal marker (inserted last, so that it leaves the handle order of the rest alone): upstream's green translucent site; visual only, it never collides.
+        let marker = bodies.insert(RigidBodyBuilder::kinematic_position_based().translation(Vector::new(0.0, 0.0, 0.2)).build());
+        colliders.insert_with_parent(
+            ColliderBuilder::ball(MARKER_RADIUS as Real)
+                .density(0.0)
+                .collision_groups(InteractionGroups::none())
+                .solver_groups(InteractionGroups::none())
+                .build(),
+            marker,
+            &mut bodies,
+        );
+
         let mut params = IntegrationParameters::default();
         params.dt = config.timestep as Real;
         params.num_solver_iterations = config.solver_iterations.max(1);
@@ -408,6 +425,7 @@ impl Scene {
             body_colliders,
             robot_colliders,
             table,
+            marker,
             object,
             actuator_dof,
         };
@@ -587,6 +605,22 @@ impl Scene {
         let p = self.body_pose(i).translation.vector;
         let lin = rb.velocity_at_point(v(&p));
         (to_v3(lin), to_v3(rb.angvel()))
+    }
+
+    /// Moves the goal marker.
+    pub fn set_marker(&mut self, p: &Vector3<f64>) {
+        self.state.bodies[self.marker].set_translation(v(p), true);
+    }
+
+    /// Position of the goal marker.
+    pub fn marker_position(&self) -> Vector3<f64> {
+        to_v3(self.state.bodies[self.marker].translation())
+    }
+
+    /// Whether anything touches the marker (never, by construction; checked by the tests).
+    pub fn marker_touched(&self) -> bool {
+        let Some(&c) = self.state.bodies[self.marker].colliders().first() else { return false };
+        self.state.narrow_phase.contact_pairs_with(c).any(|p| p.has_any_active_contact())
     }
 
     /// World pose of the object body origin.

@@ -290,6 +290,8 @@ impl ImitationTask {
         self.scene.set_ctrl(&ctrl).expect("ctrl of the robot's size");
         let init = self.episode.object_init();
         self.scene.set_object_pose(&init);
+        let goal = self.episode.goal;
+        self.scene.set_marker(&goal);
         self.state = EpisodeState {
             object_com_z0: self.scene.object_com().unwrap().z,
             object_init: init,
