@@ -143,8 +143,7 @@ fn sim_config(s: &Bound<'_, PyDict>) -> PyResult<SimConfig> {
     Ok(c)
 }
 
-fn terms_dict<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, r: &RewardTerms) -> PyResult<()> {
-    let _ = py;
+fn terms_dict(d: &Bound<'_, PyDict>, r: &RewardTerms) -> PyResult<()> {
     d.set_item("reward_pregrasp", r.pregrasp)?;
     d.set_item("reward_contact", r.contact)?;
     d.set_item("reward_object", r.object)?;
@@ -303,7 +302,7 @@ impl TaskEnv {
             let r = r.map_err(to_py)?;
             let obs = self.task.observation();
             let info = eval_dict(py, &r.eval)?;
-            terms_dict(py, &info, &r.reward)?;
+            terms_dict(&info, &r.reward)?;
             if r.terminated || r.truncated {
                 info.set_item("episode_metrics", metrics_dict(py, &self.task)?)?;
             }
@@ -551,8 +550,6 @@ impl BatchEnv {
             for (k, name) in ["SR10", "SR5", "SR3", "E_o", "E_h", "SR_o", "SR_h", "max_lift"].iter().enumerate() {
                 infos.set_item(*name, PyArray1::from_vec(py, mcols[k].clone()))?;
             }
-            let e = |x: numpy::NotContiguousError| PyRuntimeError::new_err(x.to_string());
-            let _ = e;
             Ok((
                 PyArray2::from_vec2(py, &obs).map_err(|x| PyRuntimeError::new_err(x.to_string()))?,
                 PyArray1::from_vec(py, rew),

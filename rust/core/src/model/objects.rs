@@ -4,7 +4,6 @@
 
 use super::mjcf::{self, GeomShape};
 use crate::error::{Result, VividexError};
-use crate::math::quat_wxyz;
 use rapier3d::na::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use std::path::{Path, PathBuf};
 
@@ -268,12 +267,11 @@ pub fn builtin(id: &str) -> Result<ObjectSpec> {
             return Err(VividexError::unknown("built-in object", other, &known));
         }
     };
-    let _ = quat_wxyz; // (rotations above are explicit)
     Ok(ObjectSpec {
         id: id.to_string(),
         pieces,
         piece_masses: None,
-        density: mass, // placeholder: rescaled to `mass` in `sim::scene` via `target_mass`
+        density: 0.0, // set by `with_target_mass`
         friction: YCB_FRICTION,
         origin_height,
         visual_mesh: None,

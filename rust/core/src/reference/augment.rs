@@ -5,7 +5,7 @@
 
 use super::trajectory::Reference;
 use crate::math::euler_xyz_intrinsic;
-use rapier3d::na::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::na::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 
 /// How the tail of the reference is bent toward the goal.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -167,8 +167,7 @@ pub fn augment(reference: &Reference, root: Option<&RootFrame>, m: &Isometry3<f6
     let delta = goal - last;
     let dist = delta.norm();
     let n = (dist / tail.waypoint_spacing).floor() as usize;
-    let push = |frac: f64, pos: Vector3<f64>, rot: UnitQuaternion<f64>, qpos: &mut Vec<Vec<f64>>, jpos: &mut Vec<Vec<Vector3<f64>>>, object_pos: &mut Vec<Vector3<f64>>, object_quat: &mut Vec<UnitQuaternion<f64>>| {
-        let _ = frac;
+    let push = |pos: Vector3<f64>, rot: UnitQuaternion<f64>, qpos: &mut Vec<Vec<f64>>, jpos: &mut Vec<Vec<Vector3<f64>>>, object_pos: &mut Vec<Vector3<f64>>, object_quat: &mut Vec<UnitQuaternion<f64>>| {
         // The hand follows the object rigidly: same rotation about the object, same translation.
         let rel = rot * last_quat.inverse();
         let motion = Isometry3::from_parts(Translation3::from(pos - rel * last), rel);
@@ -191,16 +190,15 @@ pub fn augment(reference: &Reference, root: Option<&RootFrame>, m: &Isometry3<f6
     for k in 1..=n {
         let d = if dist > 0.0 { delta / dist * tail.waypoint_spacing * k as f64 } else { Vector3::zeros() };
         let frac = (k as f64 * tail.waypoint_spacing / dist.max(1e-9)).min(1.0);
-        push(frac, last + d, rot_at(frac), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
+        push(last + d, rot_at(frac), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
     }
-    push(1.0, goal, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
+    push(goal, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
     if let TailMode::Place { descent_steps, descent, .. } = tail.mode {
         for k in 1..=descent_steps {
             let pos = goal - Vector3::new(0.0, 0.0, descent * k as f64);
-            push(1.0, pos, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
+            push(pos, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
         }
         goal = *object_pos.last().unwrap();
     }
-    let _ = Rotation3::<f64>::identity();
     EpisodeReference { pre_qpos, pre_jpos, qpos, jpos, object_pos, object_quat, goal }
 }

@@ -510,11 +510,9 @@ impl Scene {
         for (i, d) in self.dofs.iter().enumerate() {
             disp[d.assembly] = (q[i] - current[i]) as Real;
         }
-        let dofs = self.dofs.clone();
         let mb = self.mb_mut();
         mb.apply_displacements(&disp);
         mb.generalized_velocity_mut().fill(0.0);
-        let _ = dofs;
         let idx = self.multibody;
         let PhysState { bodies, multibody_joints, .. } = &mut self.state;
         let mb = multibody_joints.get_multibody_mut(idx).unwrap();
