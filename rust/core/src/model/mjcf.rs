@@ -388,16 +388,16 @@ impl Parser {
             .unwrap_or([0.5, 0.5, 0.5, 1.0]);
         Ok(GeomSpec {
             name: node.attrs.get("name").cloned().unwrap_or_default(),
-            class,
+            class: class.clone(),
             shape,
             pos,
             quat,
-            contype: self.scalar(node, &node_class(node, childclass), "contype", 1.0)? as u32,
-            conaffinity: self.scalar(node, &node_class(node, childclass), "conaffinity", 1.0)? as u32,
-            friction: self.f(node, &node_class(node, childclass), "friction")?.and_then(|v| v.first().copied()).unwrap_or(1.0),
-            density: self.scalar(node, &node_class(node, childclass), "density", 1000.0)?,
-            mass: self.f(node, &node_class(node, childclass), "mass")?.and_then(|v| v.first().copied()),
-            group: self.scalar(node, &node_class(node, childclass), "group", 0.0)? as i32,
+            contype: self.scalar(node, &class, "contype", 1.0)? as u32,
+            conaffinity: self.scalar(node, &class, "conaffinity", 1.0)? as u32,
+            friction: self.f(node, &class, "friction")?.and_then(|v| v.first().copied()).unwrap_or(1.0),
+            density: self.scalar(node, &class, "density", 1000.0)?,
+            mass: self.f(node, &class, "mass")?.and_then(|v| v.first().copied()),
+            group: self.scalar(node, &class, "group", 0.0)? as i32,
             rgba,
         })
     }
@@ -547,10 +547,6 @@ impl Parser {
         }
         Ok(())
     }
-}
-
-fn node_class(node: &XmlNode, inherited: &str) -> String {
-    node.attrs.get("class").cloned().unwrap_or_else(|| inherited.to_string())
 }
 
 /// Reads an MJCF file (and everything it includes).
