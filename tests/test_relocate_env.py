@@ -245,6 +245,24 @@ def test_grasp_squeeze_flexes_reference_fingers_in_manipulation(data_dir):
         real_env(data_dir, grasp_squeeze=float("nan"))
 
 
+def test_hand_init_reference_starts_at_the_pregrasp_window(data_dir):
+    zero = real_env(data_dir, mode="test").unwrapped
+    ref = real_env(data_dir, mode="test", hand_init="reference").unwrapped
+    zero.reset(seed=3)
+    ref.reset(seed=3)
+    np.testing.assert_array_equal(zero._task.qpos(), np.zeros(30))
+    start = ref.episode_reference()["pre_qpos"][0]
+    assert np.abs(start[:6]).max() > 0.05  # the window does not start at qpos = 0
+    np.testing.assert_allclose(ref._task.qpos(), start, atol=1e-6)
+    # Same augmentation draws whatever the start.
+    np.testing.assert_array_equal(zero.episode_reference()["goal"], ref.episode_reference()["goal"])
+    clone = pickle.loads(pickle.dumps(ref))
+    clone.reset(seed=3)
+    np.testing.assert_allclose(clone._task.qpos(), start, atol=1e-6)
+    with pytest.raises(UnknownNameError, match="hand_init"):
+        real_env(data_dir, hand_init="table")
+
+
 def test_pickle_round_trip(data_dir):
     env = real_env(data_dir).unwrapped
     clone = pickle.loads(pickle.dumps(env))

@@ -28,6 +28,7 @@ def make_batch(num_envs: int, seed: int = 0, num_threads: int = 0, **kwargs) -> 
         kwargs.pop("mode", "train"), kwargs.pop("stage", None), kwargs.pop("action_mode", "absolute"),
         kwargs.pop("residual_scale", None), kwargs.pop("reward", None), kwargs.pop("sim", None),
         kwargs.pop("residual_finger_scale", None), kwargs.pop("grasp_squeeze", 0.0),
+        kwargs.pop("hand_init", "zero"),
     )
     kwargs.pop("render_mode", None)
     if kwargs:

@@ -55,6 +55,7 @@ def env_kwargs(
     sim: dict[str, Any] | None,
     residual_finger_scale: float | None = None,
     grasp_squeeze: float = 0.0,
+    hand_init: str = "zero",
 ) -> dict[str, Any]:
     """Keyword arguments of the Rust task, with paths resolved and defaults applied."""
     if mode not in ("train", "test"):
@@ -81,6 +82,7 @@ def env_kwargs(
         residual_scale=residual_scale,
         residual_finger_scale=residual_finger_scale,
         grasp_squeeze=float(grasp_squeeze),
+        hand_init=hand_init,
         reward=reward,
         sim=sim,
     )
@@ -188,6 +190,7 @@ class RelocateEnv(gym.Env):
     | `action_mode` | `"absolute"` | `"absolute"` (upstream) or `"residual"` |
     | `residual_scale` | 0.1 | bound of root and wrist residuals, fraction of each half range |
     | `residual_finger_scale` | 0.75 | bound of finger residuals, fraction of each half range |
+    | `hand_init` | `"zero"` | where the hand starts: `"zero"` (all joints 0, upstream) or `"reference"` (the first frame of the episode's pre-grasp window, ours: the root servos then follow the reference instead of jumping to it) |
     | `grasp_squeeze` | 0.0 | rad added to the reference's finger targets (`*J2`, `THJ3`, `-THJ0`) from the end of the pre-grasp on: the retargeted reference barely presses on the object (docs/physics.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
     | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, ... |
@@ -217,12 +220,13 @@ class RelocateEnv(gym.Env):
         reward: dict[str, Any] | None = None,
         sim: dict[str, Any] | None = None,
         render_mode: str | None = None,
+        hand_init: str = "zero",
     ) -> None:
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not supported yet; use None")
         self.render_mode = render_mode
         self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,
-                                  residual_finger_scale, grasp_squeeze)
+                                  residual_finger_scale, grasp_squeeze, hand_init)
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0)
         n_act, n_obs = self._task.action_size, self._task.observation_size
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), np.float32)
@@ -285,5 +289,5 @@ class RelocateEnv(gym.Env):
             object=k["object"], trajectory=k["trajectory"], data_dir=k["data_dir"], mode=k["mode"],
             stage=k["stage"], action_mode=k["action_mode"], residual_scale=k["residual_scale"],
             residual_finger_scale=k["residual_finger_scale"], grasp_squeeze=k["grasp_squeeze"],
-            reward=k["reward"], sim=k["sim"],
+            reward=k["reward"], sim=k["sim"], hand_init=k.get("hand_init", "zero"),
         )

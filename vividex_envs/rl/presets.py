@@ -42,6 +42,8 @@ class Preset:
     residual_finger_scale: float | None = None
     #: rad of extra finger flexion on the reference during manipulation (env `grasp_squeeze`).
     grasp_squeeze: float = 0.0
+    #: Where the hand starts (env `hand_init`): "zero" (upstream) or "reference".
+    hand_init: str = "zero"
     #: Simulator overrides (None = upstream: timestep 0.0025 s, 10 substeps, 40 Hz control).
     sim: dict[str, Any] | None = None
     #: Reward overrides (None = upstream reward, see RelocateEnv's docstring).
@@ -108,6 +110,7 @@ class Preset:
             "residual_scale": self.residual_scale,
             "residual_finger_scale": self.residual_finger_scale,
             "grasp_squeeze": self.grasp_squeeze,
+            "hand_init": self.hand_init,
             "sim": None if self.sim is None else dict(self.sim),
             "reward": None if self.reward is None else dict(self.reward),
         }
@@ -127,6 +130,8 @@ class Preset:
         """Raise ValueError naming the first inconsistent field."""
         if self.action_mode not in ("absolute", "residual"):
             raise ValueError(f"preset {self.name!r}: action_mode must be 'absolute' or 'residual', got {self.action_mode!r}")
+        if self.hand_init not in ("zero", "reference"):
+            raise ValueError(f"preset {self.name!r}: hand_init must be 'zero' or 'reference', got {self.hand_init!r}")
         if self.action_init not in ("qpos0", "zero"):
             raise ValueError(f"preset {self.name!r}: action_init must be 'qpos0' or 'zero', got {self.action_init!r}")
         if self.lr_schedule not in ("constant", "linear"):

@@ -49,7 +49,8 @@ __all__ = ["train", "initial_action_mean", "make_model", "EVAL_COLUMNS"]
 #: Columns of eval.csv.
 EVAL_COLUMNS = ("step", *METRIC_KEYS, "return", "stage", "pregrasp_success", "max_lift", "wall_s")
 #: Env kwargs a user may set through ``extra_env_kwargs`` (data_dir / mode / stage are train's own).
-_ENV_KEYS = ("object", "trajectory", "action_mode", "residual_scale", "residual_finger_scale", "reward", "sim")
+_ENV_KEYS = ("object", "trajectory", "action_mode", "residual_scale", "residual_finger_scale", "grasp_squeeze",
+             "hand_init", "reward", "sim")
 #: Seed base of the curriculum's stochastic episodes (apart from the evaluation seeds).
 _CURRICULUM_SEED = 1_000_000
 

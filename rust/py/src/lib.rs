@@ -18,7 +18,7 @@ use vividex_core::model::robot::Robot;
 use vividex_core::reference::Trajectory;
 use vividex_core::sim::{Scene, SimConfig, Snapshot};
 use vividex_core::tasks::builder::{build_assets, load_robot, Assets, EnvSpec};
-use vividex_core::tasks::imitation::{Evaluation, ImitationTask, RewardTerms, StepResult};
+use vividex_core::tasks::imitation::{Evaluation, HandInit, ImitationTask, RewardTerms, StepResult};
 use vividex_core::tasks::{ActionMode, Mode};
 use vividex_core::VividexError;
 
@@ -64,6 +64,7 @@ fn make_spec(
     grasp_squeeze: f64,
     reward: Option<&Bound<'_, PyDict>>,
     sim: Option<&Bound<'_, PyDict>>,
+    hand_init: &str,
 ) -> PyResult<EnvSpec> {
     let mode = match mode {
         "train" => Mode::Train,
@@ -80,6 +81,7 @@ fn make_spec(
         stage,
         action_mode: ActionMode::parse(action_mode, residual_scale, residual_finger_scale).map_err(to_py)?,
         grasp_squeeze,
+        hand_init: HandInit::parse(hand_init).map_err(to_py)?,
         ..Default::default()
     };
     if let Some(r) = reward {
@@ -207,7 +209,7 @@ struct TaskEnv {
 #[pymethods]
 impl TaskEnv {
     #[new]
-    #[pyo3(signature = (task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0))]
+    #[pyo3(signature = (task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, hand_init="zero"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         task: &str,
@@ -224,9 +226,10 @@ impl TaskEnv {
         reward: Option<&Bound<'_, PyDict>>,
         sim: Option<&Bound<'_, PyDict>>,
         seed: u64,
+        hand_init: &str,
     ) -> PyResult<Self> {
         guard(|| {
-            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim)?;
+            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim, hand_init)?;
             let assets = Arc::new(build_assets(&spec).map_err(to_py)?);
             let task = assets.instantiate(seed).map_err(to_py)?;
             Ok(TaskEnv { assets, task })
@@ -375,7 +378,7 @@ struct BatchEnv {
 #[pymethods]
 impl BatchEnv {
     #[new]
-    #[pyo3(signature = (num_envs, task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, num_threads=0))]
+    #[pyo3(signature = (num_envs, task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, hand_init="zero", num_threads=0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
@@ -393,13 +396,14 @@ impl BatchEnv {
         reward: Option<&Bound<'_, PyDict>>,
         sim: Option<&Bound<'_, PyDict>>,
         seed: u64,
+        hand_init: &str,
         num_threads: usize,
     ) -> PyResult<Self> {
         guard(|| {
             if num_envs == 0 {
                 return Err(PyValueError::new_err("num_envs must be >= 1"));
             }
-            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim)?;
+            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim, hand_init)?;
             let assets = build_assets(&spec).map_err(to_py)?;
             let tasks = (0..num_envs)
                 .map(|i| assets.instantiate(seed + i as u64))

@@ -1,6 +1,6 @@
 //! From user-facing arguments (task name, object, trajectory, data dir...) to a ready task.
 
-use super::imitation::{ActionMode, ImitationTask, Mode, TaskConfig};
+use super::imitation::{ActionMode, HandInit, ImitationTask, Mode, TaskConfig};
 use super::params::{RewardParams, TaskParams};
 use crate::builtin;
 use crate::error::{Result, VividexError};
@@ -31,6 +31,8 @@ pub struct EnvSpec {
     pub sim: SimConfig,
     /// See [`TaskConfig::grasp_squeeze`].
     pub grasp_squeeze: f64,
+    /// See [`TaskConfig::hand_init`].
+    pub hand_init: HandInit,
 }
 
 impl Default for EnvSpec {
@@ -47,6 +49,7 @@ impl Default for EnvSpec {
             reward: RewardParams::default(),
             sim: SimConfig::default(),
             grasp_squeeze: 0.0,
+            hand_init: HandInit::Zero,
         }
     }
 }
@@ -159,6 +162,7 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
         action_mode: spec.action_mode,
         sim: spec.sim.clone(),
         grasp_squeeze: spec.grasp_squeeze,
+        hand_init: spec.hand_init,
     };
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
 }

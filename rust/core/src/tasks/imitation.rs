@@ -80,6 +80,30 @@ pub struct TaskConfig {
     /// Extra flexion (rad) added to the reference's finger targets during manipulation
     /// ([`super::params::SQUEEZE_JOINTS`]); 0 = the reference as retargeted (upstream).
     pub grasp_squeeze: f64,
+    /// Where the hand starts an episode.
+    pub hand_init: HandInit,
+}
+
+/// Initial hand configuration at reset.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum HandInit {
+    /// All joints at 0 (upstream [MJ]: forearm at (0, -0.7, 0.2)).
+    #[default]
+    Zero,
+    /// The first frame of the episode's pre-grasp window (ours): the servos then only have to
+    /// follow the reference, not jump to it.
+    Reference,
+}
+
+impl HandInit {
+    /// Parses `"zero"` or `"reference"`.
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "zero" => Ok(HandInit::Zero),
+            "reference" => Ok(HandInit::Reference),
+            other => Err(VividexError::unknown("hand_init", other, &["zero", "reference"])),
+        }
+    }
 }
 
 /// The reward and its terms (they sum to `total`).
@@ -284,7 +308,10 @@ impl ImitationTask {
         self.episode = augment(&self.reference, Some(&self.root), &motion, goal, &p.tail);
 
         self.scene.restore(&self.initial);
-        let q0 = vec![0.0; self.scene.robot.dof()];
+        let q0 = match self.config.hand_init {
+            HandInit::Zero => vec![0.0; self.scene.robot.dof()],
+            HandInit::Reference => self.episode.pre_qpos[0].clone(),
+        };
         self.scene.set_qpos(&q0).expect("zero qpos has the robot's size");
         let ctrl = self.scene.ctrl_for_qpos(&q0);
         self.scene.set_ctrl(&ctrl).expect("ctrl of the robot's size");
