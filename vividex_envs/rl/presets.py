@@ -81,6 +81,10 @@ class Preset:
     ortho_init: bool = True
     log_std_init: float = -1.6
     adam_eps: float = 1e-5
+    #: Normalise observations inside the policy (rl/normalize.py) with statistics measured from
+    #: ``normalization_steps`` vector steps of the initial policy; upstream feeds them raw.
+    normalize_observations: bool = False
+    normalization_steps: int = 256
     #: Initial action mean: "qpos0" (upstream warm start: action-net bias = normalised action of
     #: qpos = 0, +0.2 on index 1 and 6..29, clipped to +-1; for absolute actions) or "zero"
     #: (action-net weights and bias zero: mean action 0 everywhere; for residual actions this
@@ -130,6 +134,8 @@ class Preset:
         """Raise ValueError naming the first inconsistent field."""
         if self.action_mode not in ("absolute", "residual"):
             raise ValueError(f"preset {self.name!r}: action_mode must be 'absolute' or 'residual', got {self.action_mode!r}")
+        if self.normalization_steps <= 0:
+            raise ValueError(f"preset {self.name!r}: normalization_steps must be positive, got {self.normalization_steps}")
         if self.hand_init not in ("zero", "reference"):
             raise ValueError(f"preset {self.name!r}: hand_init must be 'zero' or 'reference', got {self.hand_init!r}")
         if self.action_init not in ("qpos0", "zero"):
@@ -244,6 +250,9 @@ FAST = Preset(
     # -1.6, std 0.2 of the full range, is for absolute actions).
     log_std_init=-1.0,
     adam_eps=1e-5,
+    # Positions (std 0.02-0.06) next to velocities (std ~1.9): normalising lets the network see the
+    # centimetre-scale errors a grasp depends on (rl/normalize.py).
+    normalize_observations=True,
     # Zero mean action = residual 0 = replay the reference (see action_mode).
     action_init="zero",
     # Upstream's curriculum rule, checked 5x more often (runs are ~100x shorter) on fewer episodes.

@@ -132,6 +132,10 @@ def make_model(preset: Preset, venv, seed: int, tensorboard_log: str | None, dat
         log_std_init=preset.log_std_init,
         optimizer_kwargs=dict(eps=preset.adam_eps),
     )
+    if preset.normalize_observations:
+        from vividex_envs.rl.normalize import ObservationNormalizer
+
+        policy_kwargs["features_extractor_class"] = ObservationNormalizer
     model = PPO(
         "MlpPolicy", venv, learning_rate=lr, n_steps=preset.n_steps, batch_size=preset.batch_size,
         n_epochs=preset.n_epochs, gamma=preset.gamma, gae_lambda=preset.gae_lambda,
@@ -147,6 +151,11 @@ def make_model(preset: Preset, venv, seed: int, tensorboard_log: str | None, dat
         else:
             bias = initial_action_mean(data_dir, preset.sim)
             net.bias.copy_(th.as_tensor(bias, dtype=net.bias.dtype))
+    if preset.normalize_observations:
+        from vividex_envs.rl.normalize import install_statistics, observation_statistics
+
+        mean, std = observation_statistics(model, venv, preset.normalization_steps)
+        install_statistics(model, mean, std)
     return model
 
 

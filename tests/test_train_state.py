@@ -1,0 +1,71 @@
+"""PPO training plumbing: a tiny run on the built-in env (no data), normalisation, resume, errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from vividex_envs.rl.presets import get_preset
+from vividex_envs.rl.train_state import train
+
+TINY = dict(n_envs=2, num_threads=1, n_steps=32, batch_size=32, n_epochs=1, eval_every=64, eval_episodes=1,
+            checkpoint_every=64, curriculum_every=64, curriculum_episodes=1, normalization_steps=16)
+
+
+def tiny(**kw):
+    return get_preset("fast", **{**TINY, **kw})
+
+
+def test_tiny_run_normalises_observations_and_resumes(tmp_path):
+    from stable_baselines3 import PPO
+
+    from vividex_envs.rl.normalize import ObservationNormalizer
+
+    out = tmp_path / "run"
+    s = train(tiny(), total_steps=64, out_dir=out, seed=3, data_dir=None, progress=False, verbose=False)
+    assert s["num_timesteps"] >= 64
+    for f in ("config.json", "eval.csv", "last.zip", "last.json", "best.zip", "summary.json"):
+        assert (out / f).is_file(), f
+    model = PPO.load(out / "last.zip", device="cpu")
+    norm = [m for m in model.policy.modules() if isinstance(m, ObservationNormalizer)]
+    assert len(norm) == 1
+    mean, std = norm[0].mean.numpy(), norm[0].std.numpy()
+    assert mean.shape == (346,) and np.all(std >= 1e-2)
+    assert np.abs(mean).max() > 0.05 and std.max() > 0.5  # measured, not the identity placeholder
+    side = json.loads((out / "last.json").read_text())
+    assert side["env_kwargs"]["hand_init"] == "zero" and side["env_kwargs"]["grasp_squeeze"] == 1.0
+    # Resume continues the step count with the stored normaliser untouched.
+    s2 = train("fast", total_steps=128, out_dir=out, resume=True, progress=False, verbose=False)
+    assert s2["num_timesteps"] >= 128
+    again = PPO.load(out / "last.zip", device="cpu")
+    n2 = [m for m in again.policy.modules() if isinstance(m, ObservationNormalizer)][0]
+    np.testing.assert_array_equal(n2.mean.numpy(), mean)
+
+
+def test_same_seed_same_statistics(tmp_path):
+    from stable_baselines3 import PPO
+
+    from vividex_envs.rl.normalize import ObservationNormalizer
+
+    means = []
+    for k in range(2):
+        out = tmp_path / f"r{k}"
+        train(tiny(eval_episodes=0), total_steps=32, out_dir=out, seed=5, progress=False, verbose=False)
+        m = PPO.load(out / "last.zip", device="cpu")
+        means.append([x for x in m.policy.modules() if isinstance(x, ObservationNormalizer)][0].mean.numpy())
+    np.testing.assert_array_equal(means[0], means[1])
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="hand_init"):
+        get_preset("fast", hand_init="floor")
+    with pytest.raises(ValueError, match="normalization_steps"):
+        get_preset("fast", normalization_steps=0)
+    with pytest.raises(ValueError, match="extra_env_kwargs"):
+        train(tiny(), total_steps=32, out_dir=tmp_path / "x", extra_env_kwargs={"mode": "test"}, verbose=False)
+    (tmp_path / "y").mkdir()
+    train(tiny(eval_episodes=0), total_steps=32, out_dir=tmp_path / "y", progress=False, verbose=False)
+    with pytest.raises(FileExistsError, match="resume"):
+        train(tiny(), total_steps=32, out_dir=tmp_path / "y", verbose=False)
