@@ -22,6 +22,8 @@ use vividex_core::tasks::imitation::{Evaluation, ImitationTask, RewardTerms, Ste
 use vividex_core::tasks::{ActionMode, Mode};
 use vividex_core::VividexError;
 
+mod retarget;
+
 create_exception!(_vividex, VividexDataError, PyValueError, "A data file (MJCF, mesh, trajectory) is malformed.");
 create_exception!(_vividex, UnknownNameError, PyValueError, "A name (object, trajectory, task) is not among the known ones.");
 
@@ -861,6 +863,7 @@ fn _vividex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load_trajectory, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_objects, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
+    retarget::register(m)?;
     m.add("VividexDataError", m.py().get_type::<VividexDataError>())?;
     m.add("UnknownNameError", m.py().get_type::<UnknownNameError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
