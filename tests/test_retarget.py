@@ -244,3 +244,22 @@ def test_ur5_allegro_when_its_loader_is_registered(data_dir):
     assert extra["keypoint_error"].mean() <= 0.005
     assert_within_limits(q, data_dir, "ur5_allegro")
     assert jpos.shape[1] == len(info["jpos_bodies"])
+
+
+def test_cli_retarget_writes_a_loadable_trajectory(data_dir, tmp_path, capsys):
+    from vividex_envs.cli import main
+
+    t, joints, pose = human_demo(data_dir, SEQS[2])
+    labels_dir = tmp_path / "seq"
+    labels_dir.mkdir()
+    for i in range(len(joints)):  # DexYCB layout: one labels_XXXXXX.npz per frame
+        np.savez(labels_dir / f"labels_{i:06d}.npz", joint_3d=joints[i][None], pose_y=pose[i][None])
+    out = tmp_path / "mug.npz"
+    code = main(["retarget", str(labels_dir), "--object", "mug", "--out", str(out), "--data-dir", str(data_dir)])
+    text = capsys.readouterr().out
+    assert code == 0 and out.is_file(), text
+    assert "keypoint error mean" in text and "pregrasp_step" in text
+    assert _vividex.load_trajectory(str(out))["length"] == t["length"]
+    code = main(["retarget", str(tmp_path / "missing"), "--object", "mug", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "no such DexYCB labels" in err

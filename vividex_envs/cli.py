@@ -10,6 +10,8 @@ Subcommands::
     vividex evaluate POLICY|reference [--episodes 100] [--seed 0] [--data-dir D]
                         [--trajectory NAME] [--object O] [--preset P] [--env-kwargs JSON]
                         [--mode test|train] [--stage 0|1|2] [--stochastic] [--out FILE.md]
+    vividex retarget LABELS --object O --out OUT.npz [--robot adroit] [--grasp-index K]
+                        [--camera-to-world FILE] [--hand-scale S] [--alpha A] [--data-dir D]
 
 ``python -m vividex_envs.cli ...`` is the same. ``--data-dir`` defaults to ``$VIVIDEX_DATA``, else
 the built-in default env (no data needed).
@@ -115,7 +117,50 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--stage", type=int, choices=(0, 1, 2), default=2)
     e.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     e.add_argument("--out", default=None, help="write FILE.md, FILE.csv (episodes) and FILE.json")
+    _add_retarget_parser(sub)
     return parser
+
+
+def _add_retarget_parser(sub: Any) -> None:
+    r = sub.add_parser(
+        "retarget", help="retarget DexYCB hand labels to a robot reference trajectory (Eq. 1)",
+        description="Retarget a DexYCB demonstration (hand joint_3d + object pose_y) to a robot reference "
+                    "trajectory npz (format of trajectories/ycb), loadable with gym.make(..., trajectory=OUT).",
+    )
+    r.add_argument("labels", help="DexYCB labels: a directory of labels_*.npz, or one npz with stacked "
+                                  "joint_3d (T,21,3) and pose_y (T,3,4)|(T,N,3,4) [+ camera_to_world (4,4)]")
+    r.add_argument("--object", required=True, help="YCB id or short name of the grasped object")
+    r.add_argument("--out", required=True, help="output trajectory .npz")
+    r.add_argument("--robot", default="adroit", help="robot name (adroit, ur5_allegro)")
+    r.add_argument("--grasp-index", type=_nonneg_int, default=None, help="grasped object in pose_y (DexYCB ycb_grasp_ind)")
+    r.add_argument("--camera-to-world", default=None,
+                   help="(4,4) labels-to-world transform: .npy or whitespace text file (default: labels are world)")
+    r.add_argument("--hand-scale", type=float, default=1.0, help="scale human keypoints about the wrist")
+    r.add_argument("--alpha", type=float, default=4e-3, help="temporal weight of Eq. 1")
+    r.add_argument("--data-dir", default=None, help="data directory (default: $VIVIDEX_DATA, else built-in)")
+
+
+def _cmd_retarget(a: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from vividex_envs.retarget import load_dexycb_labels, retarget_dexycb
+
+    lab = load_dexycb_labels(a.labels, grasp_index=a.grasp_index)
+    cam = lab.get("camera_to_world")
+    if a.camera_to_world is not None:
+        f = Path(a.camera_to_world)
+        if not f.is_file():
+            raise FileNotFoundError(f"--camera-to-world: {str(f)!r} does not exist")
+        cam = np.load(f) if f.suffix == ".npy" else np.loadtxt(f)
+    res = retarget_dexycb(lab["joint_3d"], lab["pose_y"], a.object, robot=a.robot, out=a.out, camera_to_world=cam,
+                          hand_scale=a.hand_scale, alpha=a.alpha, data_dir=a.data_dir)
+    err = res["keypoint_error"] * 1e3
+    print(f"{res['length']} frames of {res['object_name']} -> {a.robot}: keypoint error mean {err.mean():.2f} mm, "
+          f"max {err.max():.2f} mm; pregrasp_step {res['pregrasp_step']} (first contact {res['first_contact']})")
+    print(f"wrote {res['path']}")
+    return 0
 
 
 def _cmd_train(a: argparse.Namespace) -> int:
@@ -181,6 +226,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if a.command == "train-state":
             code = _cmd_train(a)
+        elif a.command == "retarget":
+            code = _cmd_retarget(a)
         else:
             code = _cmd_evaluate(a)
     except (FileNotFoundError, FileExistsError, ValueError, UnknownNameError, VividexDataError) as err:

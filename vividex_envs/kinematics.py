@@ -22,7 +22,7 @@ import numpy as np
 from vividex_envs import _vividex
 from vividex_envs.paths import gymnasium_robotics_adroit_xml, resolve_data_dir
 
-__all__ = ["ROBOT_NAMES", "forward", "robot_info", "robot_sources"]
+__all__ = ["ROBOT_NAMES", "forward", "robot_info", "robot_sources", "urdf"]
 
 #: Robot names the kinematics and retargeting APIs accept.
 ROBOT_NAMES: tuple[str, ...] = tuple(_vividex.ROBOT_NAMES)
@@ -82,3 +82,10 @@ def robot_info(robot: str, *, data_dir: str | os.PathLike | None = None) -> dict
     initial_qpos (the mean of the joint limits, q_0 of Eq. 1)."""
     _check_robot(robot)
     return _vividex.robot_info(robot, **robot_sources(data_dir))
+
+
+def urdf(robot: str, *, data_dir: str | os.PathLike | None = None) -> str:
+    """A kinematics-only URDF of the robot (no geometry or inertia; joints in qpos order, the same
+    forward kinematics as :func:`forward`; couplings are not written)."""
+    _check_robot(robot)
+    return _vividex.robot_urdf(robot, **robot_sources(data_dir))

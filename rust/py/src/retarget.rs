@@ -241,11 +241,19 @@ fn retarget_human_demo<'py>(
     })
 }
 
+/// A kinematics-only URDF of the robot (joints in qpos order; couplings not written).
+#[pyfunction]
+#[pyo3(signature = (robot, data_dir=None, gym_adroit_xml=None))]
+fn robot_urdf(robot: &str, data_dir: Option<PathBuf>, gym_adroit_xml: Option<PathBuf>) -> PyResult<String> {
+    guard(|| Ok(vividex_core::model::urdf_export::kinematic_urdf(&load(robot, &data_dir, &gym_adroit_xml)?)))
+}
+
 /// Adds the functions to the extension module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(retarget_keypoints, m)?)?;
     m.add_function(wrap_pyfunction!(robot_forward, m)?)?;
     m.add_function(wrap_pyfunction!(robot_info, m)?)?;
+    m.add_function(wrap_pyfunction!(robot_urdf, m)?)?;
     m.add_function(wrap_pyfunction!(retarget_human_demo, m)?)?;
     m.add("ROBOT_NAMES", robots::ROBOT_NAMES.to_vec())?;
     Ok(())

@@ -5,3 +5,4 @@ pub mod jacobian;
 pub mod mjcf;
 pub mod objects;
 pub mod robot;
+pub mod urdf_export;
