@@ -263,3 +263,32 @@ def test_cli_retarget_writes_a_loadable_trajectory(data_dir, tmp_path, capsys):
     code = main(["retarget", str(tmp_path / "missing"), "--object", "mug", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2 and "no such DexYCB labels" in err
+
+
+def test_without_data_dir_on_builtin_sources(tmp_path):
+    """No data: the hand comes from gymnasium-robotics (patched), the object is the built-in stand-in."""
+    from vividex_envs.paths import gymnasium_robotics_adroit_xml
+
+    if gymnasium_robotics_adroit_xml() is None:
+        pytest.skip("gymnasium-robotics not installed")
+    info = kinematics.robot_info("adroit")
+    q0 = info["initial_qpos"]
+    lim = info["joint_limits"]
+    # A short synthetic motion: from the mean of the limits towards a flexed hand, moved along y.
+    flexed = np.clip(q0 + 0.3 * (lim[:, 1] - q0), lim[:, 0], lim[:, 1])
+    s = np.linspace(0, 1, 12)[:, None]
+    qpos = (1 - s) * q0 + s * flexed
+    for leader, follower, c in info["couplings"]:
+        qpos[:, info["joint_names"].index(follower)] = c * qpos[:, info["joint_names"].index(leader)]
+    pos = kinematics.forward("adroit", qpos, MANO_FROM_ADROIT)
+    joints = np.stack([pos[n] for n in MANO_FROM_ADROIT], axis=1)
+    pose = np.tile(np.eye(4)[:3], (len(qpos), 1, 1))
+    pose[:, 2, 3] = 0.5  # the object floats far above the hand's reach: no contact
+    out = tmp_path / "synthetic.npz"
+    res = retarget_dexycb(joints, pose, "mustard_bottle", out=out)
+    assert res["first_contact"] is None and res["pregrasp_step"] == len(qpos) - 2
+    assert res["keypoint_error"].mean() < 0.005
+    env = gym.make("ViViDex-Relocate-v0", trajectory=str(out))
+    env.reset(seed=0)
+    env.step(env.action_space.sample() * 0)
+    env.close()

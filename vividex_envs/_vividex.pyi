@@ -137,3 +137,40 @@ def forward_kinematics(
 def load_trajectory(path: str) -> dict[str, Any]: ...
 def builtin_objects() -> list[tuple[str, str]]: ...
 def _panic_for_tests() -> None: ...
+
+# Retargeting and generic robot kinematics (rust/py/src/retarget.rs).
+ROBOT_NAMES: list[str]
+
+def retarget_keypoints(
+    robot: str,
+    link_names: list[str],
+    targets: NDArray[np.float64],
+    alpha: float = 4e-3,
+    q_init: NDArray[np.float64] | None = None,
+    data_dir: str | None = None,
+    gym_adroit_xml: str | None = None,
+    first_frame_iters: int | None = None,
+    frame_iters: int | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.uint64]]: ...
+def robot_forward(
+    robot: str,
+    qpos: NDArray[np.float64],
+    links: list[str] | None = None,
+    data_dir: str | None = None,
+    gym_adroit_xml: str | None = None,
+) -> dict[str, NDArray[np.float64]]: ...
+def robot_info(robot: str, data_dir: str | None = None, gym_adroit_xml: str | None = None) -> dict[str, Any]: ...
+def robot_urdf(robot: str, data_dir: str | None = None, gym_adroit_xml: str | None = None) -> str: ...
+def retarget_human_demo(
+    robot: str,
+    object_name: str,
+    hand_joints: NDArray[np.float64],
+    object_pos: NDArray[np.float64],
+    object_quat: NDArray[np.float64],
+    out: str | None = None,
+    hand_scale: float = 1.0,
+    alpha: float = 4e-3,
+    q_init: NDArray[np.float64] | None = None,
+    data_dir: str | None = None,
+    gym_adroit_xml: str | None = None,
+) -> dict[str, Any]: ...
