@@ -68,5 +68,7 @@ fn kinematic_replay_of_real_references_finds_their_pregrasp_step() {
             .collect();
         let r = kinematic_pregrasp(robot.clone(), obj, &t.robot_qpos, &poses).unwrap();
         eprintln!("{seq}: stored pregrasp {} ours {} (first contact {:?})", t.pregrasp_step, r.pregrasp_step, r.first_contact);
+        assert_eq!(r.first_contact, Some(r.pregrasp_step + 1));
+        assert!((r.pregrasp_step as i64 - t.pregrasp_step as i64).abs() <= 1, "{seq}: ours {} stored {}", r.pregrasp_step, t.pregrasp_step);
     }
 }
