@@ -176,7 +176,7 @@ impl<'a> Retargeter<'a> {
         self.q_of(&self.z_of(&mid))
     }
 
-    /// Keypoint positions and residual cost parts for variables `z`.
+    /// The Eq. 1 cost of variables `z` for one frame.
     fn cost(&self, z: &[f64], targets: &[Vector3<f64>], q_prev: &[f64]) -> f64 {
         let q = self.q_of(z);
         let poses = self.robot.forward_kinematics(&q);
