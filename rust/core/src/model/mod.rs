@@ -1,6 +1,8 @@
 //! Robot and object descriptions: MJCF reading, the Adroit hand, YCB objects and stand-ins.
 
 pub mod adroit;
+pub mod jacobian;
 pub mod mjcf;
 pub mod objects;
 pub mod robot;
+pub mod urdf_export;
