@@ -4,3 +4,5 @@ pub mod adroit;
 pub mod mjcf;
 pub mod objects;
 pub mod robot;
+pub mod ur5_allegro;
+pub mod urdf;

@@ -1,0 +1,230 @@
+//! The Allegro right hand on a UR5 arm, the robot of ViViDex's SAPIEN version [SP] (22 DoF:
+//! 6 UR5 joints, then the 16 Allegro joints `right_gripper_joint_00..15`).
+//!
+//! Two robots come from the same URDF (`<data>/robots/ur5_allegro/ur5_allegro.urdf`):
+//! * [`load`]: the arm + hand, fixed base at the upstream pose, PD drives with the upstream gains,
+//!   the robot the tasks simulate;
+//! * [`load_floating`]: the hand alone on a 6-DoF floating root. **The Allegro reference
+//!   trajectories (`trajectories/allegro/*.npz`) are in this robot's coordinates**, not in UR5
+//!   joints: `robot_qpos[:, :6]` is `(x, y, z, rx, ry, rz)` of the palm in a root frame rotated by
+//!   pi about world z (`palm = Rz(pi) (x, y, z)`, orientation `Rz(pi) Rx(rx) Ry(ry) Rz(rz)`), and
+//!   `robot_qpos[:, 6:]` the 16 hand joints in URDF order. Established from the data: FK of this
+//!   robot reproduces `robot_jpos` (palm, thumb, index, middle, ring tips) to 1e-15 m on every
+//!   frame that is not a retargeted tail waypoint (see `tests/ur5_allegro.rs`).
+//!
+//! Collision shapes: the hand's 21 URDF primitives (palm box, 16 link boxes, 4 tip spheres).
+//! The arm's and the mounting parts' meshes are dropped: in the tasks the arm never reaches the
+//! object and the table, and primitives keep the step cheap.
+//!
+//! Without the data directory there is no built-in copy (yet): [`load`] says so plainly. The UR5
+//! in this URDF is a calibrated instance (joint origins deviate from the nominal DH table by up to
+//! 3 mm / 5 mrad), so a built-in nominal UR5 would not reproduce the data's kinematics anyway.
+
+use super::mjcf::{BodySpec, JointKind, JointSpec, MjcfModel};
+use super::robot::{Actuator, Robot};
+use super::urdf;
+use crate::error::{Result, VividexError};
+use rapier3d::na::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use std::path::{Path, PathBuf};
+
+/// Name of the robot (the retargeter and the tasks look it up by this name).
+pub const ROBOT_NAME: &str = "ur5_allegro";
+
+/// URDF inside the data directory.
+pub const URDF_PATH: &str = "robots/ur5_allegro/ur5_allegro.urdf";
+
+/// Root link of the arm.
+pub const ARM_ROOT: &str = "right_base_link";
+
+/// The palm link (end effector of the twist action; `robot_jpos[:, 0]`).
+pub const PALM_BODY: &str = "right_gripper_palm_link";
+
+/// The six UR5 joints in qpos order.
+pub const ARM_JOINTS: [&str; 6] = [
+    "right_shoulder_pan_joint",
+    "right_shoulder_lift_joint",
+    "right_elbow_joint",
+    "right_wrist_1_joint",
+    "right_wrist_2_joint",
+    "right_wrist_3_joint",
+];
+
+/// Number of arm joints (qpos 0..6); the 16 hand joints follow.
+pub const ARM_DOF: usize = 6;
+/// Number of Allegro joints.
+pub const HAND_DOF: usize = 16;
+
+/// The four fingertip bodies, thumb first (`robot_jpos[:, 1..5]`: thumb, index, middle, ring).
+pub const FINGERTIP_BODIES: [&str; 4] =
+    ["right_gripper_link_15_tip", "right_gripper_link_03_tip", "right_gripper_link_07_tip", "right_gripper_link_11_tip"];
+
+/// Bodies whose world positions the Allegro trajectories store in `robot_jpos` (palm + 4 tips).
+pub const JPOS_BODIES: [&str; 5] = [
+    PALM_BODY,
+    "right_gripper_link_15_tip",
+    "right_gripper_link_03_tip",
+    "right_gripper_link_07_tip",
+    "right_gripper_link_11_tip",
+];
+
+/// PD drive of the arm joints (stiffness Nm/rad, damping Nms/rad, force limit Nm). Spec section 3 ([SP]).
+pub const ARM_DRIVE: (f64, f64, f64) = (2e5, 4e4, 500.0);
+/// PD drive of the finger joints. Spec section 3 ([SP]).
+pub const FINGER_DRIVE: (f64, f64, f64) = (200.0, 60.0, 10.0);
+
+/// Armature (kg m^2) added to every joint: regularises the light finger links (1e-6..1e-5 kg m^2)
+/// under the implicit drives; about MuJoCo's default-class value for the Adroit hand (spec section 3).
+pub const ARMATURE: f64 = 0.001;
+
+/// Robot base position in the SAPIEN scene (m), identity orientation. Spec section 6 ([SP]).
+pub const BASE_POSITION: [f64; 3] = [0.765, -0.09, 0.0];
+
+/// UR5 initial joints (deg). Spec section 3 ([SP]).
+pub const INIT_ARM_DEG: [f64; 6] = [89.0, -116.0, 147.0, -31.0, 89.0, 90.0];
+
+/// Names of the floating root joints of [`load_floating`] (as in the reference qpos).
+pub const FLOATING_ROOT_JOINTS: [&str; 6] = ["root_x", "root_y", "root_z", "root_rx", "root_ry", "root_rz"];
+
+/// Rotation of the floating root frame about world z (rad), found from the data (module docs).
+pub const FLOATING_ROOT_YAW: f64 = std::f64::consts::PI;
+
+/// The URDF of a data directory, with a clear error when it is missing.
+pub fn urdf_path(data_dir: Option<&Path>) -> Result<PathBuf> {
+    let Some(d) = data_dir else {
+        return Err(VividexError::io(
+            URDF_PATH,
+            "the UR5 + Allegro robot needs the data directory (no built-in copy): pass data_dir or set VIVIDEX_DATA"
+                .into(),
+        ));
+    };
+    let p = d.join(URDF_PATH);
+    if !p.is_file() {
+        return Err(VividexError::io(&p, "UR5 + Allegro URDF not found in the data directory".into()));
+    }
+    Ok(p)
+}
+
+/// Initial qpos: the upstream UR5 pose, fingers at zero clipped into their limits.
+pub fn initial_qpos(robot: &Robot) -> Vec<f64> {
+    let mut q: Vec<f64> = robot.joint_limits().iter().map(|&(lo, hi)| 0.0f64.clamp(lo, hi)).collect();
+    for (k, d) in INIT_ARM_DEG.iter().enumerate() {
+        q[k] = d.to_radians();
+    }
+    q
+}
+
+fn read_model(data_dir: Option<&Path>) -> Result<MjcfModel> {
+    let path = urdf_path(data_dir)?;
+    let mut model = urdf::load(&path)?;
+    for b in model.bodies.iter_mut() {
+        // Keep only primitive collision shapes (module docs).
+        b.geoms.retain(|g| !matches!(g.shape, super::mjcf::GeomShape::Mesh { .. }));
+    }
+    for name in JPOS_BODIES.iter().chain([ARM_ROOT].iter()) {
+        if model.body_index(name).is_none() {
+            return Err(VividexError::format(&path, format!("UR5 + Allegro link '{name}' missing")));
+        }
+    }
+    Ok(model)
+}
+
+fn drive_of(qi: usize) -> (f64, f64, f64) {
+    if qi < ARM_DOF {
+        ARM_DRIVE
+    } else {
+        FINGER_DRIVE
+    }
+}
+
+/// Sets joint damping / armature from the drives and adds one position actuator per joint.
+fn add_drives(robot: &mut Robot) {
+    let limits = robot.joint_limits();
+    for (qi, (_, j)) in robot.joints.iter_mut().enumerate() {
+        let (_, damping, _) = drive_of(qi);
+        j.damping = damping;
+        j.armature = ARMATURE;
+    }
+    robot.actuators = robot
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(qi, (_, j))| Actuator { name: format!("drive_{}", j.name), joint: qi, ctrlrange: limits[qi], kp: drive_of(qi).0 })
+        .collect();
+}
+
+/// Loads the UR5 + Allegro robot (22 DoF, fixed base at [`BASE_POSITION`]).
+pub fn load(data_dir: Option<&Path>) -> Result<Robot> {
+    let model = read_model(data_dir)?;
+    let mut robot = Robot::from_mjcf(ROBOT_NAME, &model, ARM_ROOT)?;
+    if robot.dof() != ARM_DOF + HAND_DOF {
+        return Err(VividexError::format(&model.source, format!("expected 22 joints, found {}", robot.dof())));
+    }
+    for (k, n) in ARM_JOINTS.iter().enumerate() {
+        if robot.joints[k].1.name != *n {
+            return Err(VividexError::format(&model.source, format!("joint {k} is {}, expected {n}", robot.joints[k].1.name)));
+        }
+    }
+    robot.base = Isometry3::from_parts(Translation3::from(Vector3::from(BASE_POSITION)), UnitQuaternion::identity());
+    add_drives(&mut robot);
+    Ok(robot)
+}
+
+/// Loads the Allegro hand on a floating root: the robot of the Allegro reference qpos (module docs).
+/// Root joints: slides along x, y, z then hinges about x, y, z, in a frame rotated by
+/// [`FLOATING_ROOT_YAW`] about world z; palm at the root origin.
+pub fn load_floating(data_dir: Option<&Path>) -> Result<Robot> {
+    let mut model = read_model(data_dir)?;
+    let palm = model.body_index(PALM_BODY).unwrap();
+    model.bodies[palm].pos = Vector3::zeros();
+    model.bodies[palm].quat = UnitQuaternion::identity();
+    let hand = Robot::from_mjcf("allegro_floating", &model, PALM_BODY)?;
+    let joint = |name: &str, kind: JointKind, axis: Vector3<f64>, range: (f64, f64)| JointSpec {
+        name: name.to_string(),
+        kind,
+        axis,
+        pos: Vector3::zeros(),
+        range: Some(range),
+        damping: 0.0,
+        armature: 0.0,
+        frictionloss: 0.0,
+    };
+    let (t, r) = ((-2.0, 2.0), (-2.0 * std::f64::consts::PI, 2.0 * std::f64::consts::PI));
+    let root = BodySpec {
+        name: "floating_root".into(),
+        parent: None,
+        pos: Vector3::zeros(),
+        quat: UnitQuaternion::identity(),
+        joints: vec![
+            joint(FLOATING_ROOT_JOINTS[0], JointKind::Slide, Vector3::x(), t),
+            joint(FLOATING_ROOT_JOINTS[1], JointKind::Slide, Vector3::y(), t),
+            joint(FLOATING_ROOT_JOINTS[2], JointKind::Slide, Vector3::z(), t),
+            joint(FLOATING_ROOT_JOINTS[3], JointKind::Hinge, Vector3::x(), r),
+            joint(FLOATING_ROOT_JOINTS[4], JointKind::Hinge, Vector3::y(), r),
+            joint(FLOATING_ROOT_JOINTS[5], JointKind::Hinge, Vector3::z(), r),
+        ],
+        inertial: None,
+        geoms: vec![],
+        sites: vec![],
+    };
+    let mut bodies = vec![root];
+    for b in hand.bodies {
+        let mut b = b;
+        b.parent = Some(b.parent.map(|p| p + 1).unwrap_or(0));
+        bodies.push(b);
+    }
+    let joints: Vec<(usize, JointSpec)> =
+        bodies.iter().enumerate().flat_map(|(i, b)| b.joints.iter().cloned().map(move |j| (i, j))).collect();
+    let mut robot = Robot {
+        name: "allegro_floating".into(),
+        bodies,
+        joints,
+        actuators: vec![],
+        couplings: vec![],
+        base: Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), FLOATING_ROOT_YAW),
+        ),
+    };
+    add_drives(&mut robot);
+    Ok(robot)
+}
