@@ -101,3 +101,125 @@ fn floating_hand_fk_reproduces_reference_jpos() {
     assert!(worst < 1e-6, "FK differs from robot_jpos by {worst} m");
     eprintln!("{} files, {frames} frames, worst FK error {worst:e} m", files.len());
 }
+
+fn allegro_ref(dir: &std::path::Path, name: &str) -> (Vec<Vec<f64>>, usize) {
+    let a = read_npz(&dir.join("trajectories/allegro").join(name)).unwrap();
+    let (qs, q) = numeric(&a["robot_qpos"]);
+    let (_, p) = numeric(&a["pregrasp_step"]);
+    ((0..qs[0]).map(|t| q[t * 22..(t + 1) * 22].to_vec()).collect(), p[0] as usize)
+}
+
+/// World pose of the reference palm for the scene's object start `offset` (module docs of ur5_allegro).
+fn reference_palm(dir: &std::path::Path, q: &[f64], offset: [f64; 2]) -> rapier3d::na::Isometry3<f64> {
+    let floating = ur5_allegro::load_floating(Some(dir)).unwrap();
+    let palm = floating.body_index(ur5_allegro::PALM_BODY).unwrap();
+    let mut p = floating.forward_kinematics(q)[palm];
+    p.translation.vector.x += offset[0];
+    p.translation.vector.y += offset[1];
+    p
+}
+
+#[test]
+fn twist_ik_follows_a_commanded_twist() {
+    use rapier3d::na::Vector6;
+    use vividex_core::model::ik;
+    let Some(dir) = data_dir() else { return };
+    let robot = ur5_allegro::load(Some(&dir)).unwrap();
+    let palm = robot.body_index(ur5_allegro::PALM_BODY).unwrap();
+    let q = ur5_allegro::initial_qpos(&robot);
+    let dt = 0.05;
+    // 0.1 m/s along a diagonal and 0.3 rad/s about z for 1 s (20 control steps), kinematically.
+    let twist = Vector6::new(0.06, -0.05, 0.06, 0.0, 0.0, 0.3);
+    // Realised twist per control step against the command, for the upstream damping and for a
+    // nearly undamped solve (which isolates the Jacobian: the damping alone explains the rest).
+    let run = |lambda: f64| {
+        let mut q = q.clone();
+        let (mut worst, mut worst_cos) = (0.0f64, 1.0f64);
+        for _ in 0..20 {
+            let before = robot.forward_kinematics(&q)[palm];
+            let arm = ik::twist_to_targets(&robot, &q, palm, 0..6, &twist, dt, lambda, ik::MAX_JOINT_SPEED);
+            q[..6].copy_from_slice(&arm);
+            let after = robot.forward_kinematics(&q)[palm];
+            let got = ik::pose_error(&before, &after) / dt;
+            worst = worst.max((got - twist).norm() / twist.norm());
+            worst_cos = worst_cos.min(got.dot(&twist) / (got.norm() * twist.norm()));
+        }
+        (worst, worst_cos)
+    };
+    let (err, cos) = run(ik::DLS_LAMBDA);
+    eprintln!("twist IK over 1 s: lambda 0.05: worst relative error {err:.4}, cos {cos:.4}");
+    // The damping costs speed along the weakest direction (smallest singular value 0.09 at the
+    // upstream start pose: gain s^2 / (s^2 + lambda^2) = 0.78) but keeps the direction.
+    assert!(err < 0.25 && cos > 0.97, "lambda 0.05: relative error {err}, cosine {cos}");
+    // The Jacobian itself matches finite differences of the FK.
+    let jac = ik::jacobian(&robot, &q, palm, 0..6);
+    let p0 = robot.forward_kinematics(&q)[palm];
+    for c in 0..6 {
+        let mut q2 = q.clone();
+        q2[c] += 1e-6;
+        let fd = ik::pose_error(&p0, &robot.forward_kinematics(&q2)[palm]) / 1e-6;
+        for r in 0..6 {
+            assert!((fd[r] - jac[(r, c)]).abs() < 1e-5, "J[{r},{c}] = {} vs finite difference {}", jac[(r, c)], fd[r]);
+        }
+    }
+}
+
+#[test]
+fn arm_reaches_the_reference_pregrasp_palm_pose() {
+    use vividex_core::model::ik;
+    let Some(dir) = data_dir() else { return };
+    let robot = ur5_allegro::load(Some(&dir)).unwrap();
+    let palm = robot.body_index(ur5_allegro::PALM_BODY).unwrap();
+    for name in [
+        "ycb-006_mustard_bottle-20200709-subject-01-20200709_143211.npz",
+        "ycb-005_tomato_soup_can-20200709-subject-01-20200709_142853.npz",
+        "ycb-004_sugar_box-20200918-subject-06-20200918_113441.npz",
+    ] {
+        let (q, p) = allegro_ref(&dir, name);
+        let target = reference_palm(&dir, &q[p], [0.35, 0.35]);
+        let q0 = ur5_allegro::initial_qpos(&robot);
+        let (_, ep, ew) = ik::solve_pose(&robot, &q0, palm, 0..6, &target, 200);
+        eprintln!("{name}: pre-grasp palm IK error {ep:.2e} m {ew:.2e} rad");
+        assert!(ep < 1e-4 && ew < 1e-3, "{name}: {ep} m {ew} rad");
+    }
+}
+
+#[test]
+fn scene_holds_and_tracks_with_the_arm() {
+    use std::sync::Arc;
+    use vividex_core::sim::{Scene, SimConfig};
+    let Some(dir) = data_dir() else { return };
+    let robot = Arc::new(ur5_allegro::load(Some(&dir)).unwrap());
+    let mut scene = Scene::new(robot.clone(), None, SimConfig::sapien()).unwrap();
+    let mut q = ur5_allegro::initial_qpos(&robot);
+    scene.set_qpos(&q).unwrap();
+    let fk = robot.forward_kinematics(&q);
+    for (i, b) in robot.bodies.iter().enumerate() {
+        let err = (scene.body_pose(i).translation.vector - fk[i].translation.vector).norm();
+        assert!(err < 2e-5, "body {} differs from FK by {err} m", b.name);
+    }
+    // Hold the start pose 2 s (gravity compensated), then track a new arm + finger target 2 s.
+    scene.set_ctrl(&scene.ctrl_for_qpos(&q)).unwrap();
+    for _ in 0..40 {
+        scene.step();
+    }
+    let held = scene.qpos();
+    let drift = held.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(drift < 1e-3, "start pose drifts {drift} rad");
+    let limits = robot.joint_limits();
+    for k in 0..6 {
+        q[k] += 0.2 * if k % 2 == 0 { 1.0 } else { -1.0 };
+    }
+    for k in 6..22 {
+        q[k] = limits[k].0 + 0.6 * (limits[k].1 - limits[k].0);
+    }
+    scene.set_ctrl(&scene.ctrl_for_qpos(&q)).unwrap();
+    for _ in 0..40 {
+        scene.step();
+    }
+    let got = scene.qpos();
+    for (i, (a, b)) in q.iter().zip(&got).enumerate() {
+        assert!((a - b).abs() < 0.01, "joint {} target {a} reached {b}", robot.joints[i].1.name);
+    }
+    assert!(scene.is_finite());
+}

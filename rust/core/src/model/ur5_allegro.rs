@@ -82,6 +82,12 @@ pub const BASE_POSITION: [f64; 3] = [0.765, -0.09, 0.0];
 /// UR5 initial joints (deg). Spec section 3 ([SP]).
 pub const INIT_ARM_DEG: [f64; 6] = [89.0, -116.0, 147.0, -31.0, 89.0, 90.0];
 
+/// Range of every UR5 joint (rad): the UR5's working range is +-360 deg on all six joints
+/// (Universal Robots, UR5 technical specifications). The URDF says +-pi, which leaves the
+/// pre-grasp palm poses of some references (e.g. mustard bottle, frame 20: wrist 1 at -3.34 rad)
+/// out of reach; the loader widens the arm to the hardware range.
+pub const ARM_JOINT_RANGE: (f64, f64) = (-2.0 * std::f64::consts::PI, 2.0 * std::f64::consts::PI);
+
 /// Names of the floating root joints of [`load_floating`] (as in the reference qpos).
 pub const FLOATING_ROOT_JOINTS: [&str; 6] = ["root_x", "root_y", "root_z", "root_rx", "root_ry", "root_rz"];
 
@@ -165,6 +171,9 @@ pub fn load(data_dir: Option<&Path>) -> Result<Robot> {
         }
     }
     robot.base = Isometry3::from_parts(Translation3::from(Vector3::from(BASE_POSITION)), UnitQuaternion::identity());
+    for (_, j) in robot.joints.iter_mut().take(ARM_DOF) {
+        j.range = Some(ARM_JOINT_RANGE);
+    }
     add_drives(&mut robot);
     Ok(robot)
 }

@@ -58,6 +58,10 @@ pub struct SimConfig {
     /// One Coulomb friction constraint per contact point (true) or rapier's simplified per-manifold
     /// friction (false).
     pub coulomb_friction: bool,
+    /// Centre (x, y) of the table top (m); the top is at z = 0.
+    pub table_center: [f64; 2],
+    /// Half extents (x, y) of the table top (m).
+    pub table_half_extents: [f64; 2],
 }
 
 impl Default for SimConfig {
@@ -72,11 +76,25 @@ impl Default for SimConfig {
             allowed_linear_error: 0.0005,
             gravity: 9.81,
             coulomb_friction: true,
+            table_center: [0.0, 0.0],
+            table_half_extents: [0.45, 0.45],
         }
     }
 }
 
 impl SimConfig {
+    /// The SAPIEN version's settings ([SP], UR5 + Allegro): 5 ms x 10 substeps = 20 Hz (spec
+    /// section 3); table top 1.125 x 1.08 m centred at (0.5625, 0) (spec section 6).
+    pub fn sapien() -> Self {
+        Self {
+            timestep: 0.005,
+            substeps: 10,
+            table_center: [0.5625, 0.0],
+            table_half_extents: [0.5625, 0.54],
+            ..Self::default()
+        }
+    }
+
     /// Duration of one control step (s).
     pub fn control_dt(&self) -> f64 {
         self.timestep * self.substeps as f64
@@ -193,11 +211,13 @@ impl Scene {
         let mut colliders = ColliderSet::new();
         let mut mb_joints = MultibodyJointSet::new();
 
-        // Table: box 0.9 x 0.9 x 0.05, top at z = 0 ([MJ] table.xml).
+        // Table: box 0.05 thick, top at z = 0 (default 0.9 x 0.9 at the origin, [MJ] table.xml).
         let table_rb = bodies.insert(RigidBodyBuilder::fixed().build());
+        let [hx, hy] = config.table_half_extents;
+        let [cx, cy] = config.table_center;
         let table = colliders.insert_with_parent(
-            ColliderBuilder::cuboid(0.45, 0.45, 0.025)
-                .translation(Vector::new(0.0, 0.0, -0.025))
+            ColliderBuilder::cuboid(hx as Real, hy as Real, 0.025)
+                .translation(Vector::new(cx as Real, cy as Real, -0.025))
                 .friction(1.0)
                 .friction_combine_rule(CoefficientCombineRule::Max)
                 .collision_groups(groups(GROUP_TABLE, GROUP_HAND | GROUP_OBJECT))
