@@ -112,3 +112,133 @@ def scripted_grasp(traj_path: str, data_dir: str, sim_options: dict | None = Non
         slip=slip, penetration=float(pen), contacts=int(sum(sim.fingertip_contacts())),
         finite=bool(sim.is_finite()),
     )
+
+
+#: Allegro hand (``hand="allegro"``): object start of the SAPIEN scene, stage 0 (spec section 6).
+ALLEGRO_OBJECT_START = (0.35, 0.35)
+#: Allegro joints (qpos index, 6 arm joints first) squeezed past the reference grasp, with the
+#: closing direction: proximal and middle flexion of index, middle, ring (J1, J2), thumb J14, J15.
+ALLEGRO_SQUEEZE_JOINTS = {7: 1.0, 8: 1.0, 11: 1.0, 12: 1.0, 15: 1.0, 16: 1.0, 20: 1.0, 21: 1.0}
+
+
+def _quat_mul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def scripted_grasp_allegro(traj_path: str, data_dir: str, sim_options: dict | None = None,
+                           squeeze: float = 0.0, lift: float = 0.10, hold_s: float = 2.0,
+                           carry: float = 0.10, slowdown: int = 3, approach_open: float = 1.0,
+                           close_steps: int = 10) -> GraspResult:
+    """The scripted grasp of :func:`scripted_grasp` with the Allegro hand on the UR5 arm.
+
+    The Allegro references (``trajectories/allegro``) hold floating-hand qpos; the palm pose of
+    each frame (shifted so the object starts at :data:`ALLEGRO_OBJECT_START`) becomes UR5 joint
+    targets by damped least squares IK (warm-started from the previous frame), the 16 finger
+    joints are the reference's. Start at the pre-grasp frame with the fingers blended towards
+    open (``approach_open``: 0 = the reference's fingers, 1 = all joints at 0; the retargeted
+    fingers interpenetrate the object, and the stiff UR5 would press them in), follow the palm
+    to the frame where the reference object rises, close the fingers to the reference grasp plus
+    ``squeeze`` rad (:data:`ALLEGRO_SQUEEZE_JOINTS`) over ``close_steps`` steps, raise the palm
+    target 2.5 mm per step until the object is ``lift`` up, hold ``hold_s``, carry ``carry`` m
+    along world -x in 1 s. Slip and penetration as in :func:`scripted_grasp`.
+    """
+    d = np.load(traj_path, allow_pickle=False)
+    q_ref = np.asarray(d["robot_qpos"], dtype=np.float64)
+    obj_t = np.asarray(d["object_translation"], dtype=np.float64)
+    obj_q = np.asarray(d["object_orientation"], dtype=np.float64)
+    p = int(d["pregrasp_step"])
+    name = str(d["object_name"])
+    sim = _vividex.Simulator(object=name, data_dir=data_dir, sim=sim_options, hand="allegro")
+    palm = sim.palm_body
+    off = np.array([ALLEGRO_OBJECT_START[0], ALLEGRO_OBJECT_START[1], 0.0])
+    poses = _vividex.allegro_reference_poses(data_dir, q_ref)[:, 0]  # palm (T, 7)
+    n = min(len(obj_t), len(q_ref))
+    z_ref = obj_t[:n, 2]
+    grasp = int(np.argmax(z_ref > z_ref[p] + 0.01)) or n - 1
+
+    def arm_for(frame_pose, q_prev):
+        q, _, _ = sim.arm_ik(palm, frame_pose[:3] + off, frame_pose[3:], q_prev)
+        return q
+
+    lim = np.asarray(sim.joint_ranges)
+    open_hand = np.clip(np.zeros(16), lim[6:, 0], lim[6:, 1])
+    q = np.concatenate([np.deg2rad([89, -116, 147, -31, 89, 90]),
+                        (1 - approach_open) * q_ref[p, 6:] + approach_open * open_hand])
+    q = arm_for(poses[p], q)
+    sim.set_object_pose(obj_t[p] + off, obj_q[p])
+    sim.set_qpos(q)
+    sim.set_ctrl(sim.ctrl_for_qpos(q))
+    sim.step(2)
+    z0 = sim.object_com()[2]
+    pen = 0.0
+    cmd = q.copy()
+    for f in range(p + 1, grasp + 1):
+        target = np.concatenate([cmd[:6], (1 - approach_open) * q_ref[f, 6:] + approach_open * open_hand])
+        target = arm_for(poses[f], target)
+        for k in range(slowdown):
+            a = (k + 1) / slowdown
+            sim.set_ctrl(sim.ctrl_for_qpos((1 - a) * cmd + a * target))
+            sim.step(1)
+            pen = max(pen, sim.max_penetration())
+        cmd = target
+    base = cmd.copy()
+    base[6:] = q_ref[grasp, 6:]
+    for j, sign in ALLEGRO_SQUEEZE_JOINTS.items():
+        base[j] += sign * squeeze
+    for k in range(close_steps):
+        a = (k + 1) / close_steps
+        sim.set_ctrl(sim.ctrl_for_qpos((1 - a) * cmd + a * base))
+        sim.step(1)
+        pen = max(pen, sim.max_penetration())
+    pose = poses[grasp].copy()
+    pose[:3] += off
+    top = base.copy()
+    for _ in range(80):
+        if sim.object_com()[2] - z0 >= lift:
+            break
+        pose[2] += 0.0025
+        top[:6], _, _ = sim.arm_ik(palm, pose[:3], pose[3:], top)[0][:6], 0, 0
+        sim.set_ctrl(sim.ctrl_for_qpos(top))
+        sim.step(1)
+        pen = max(pen, sim.max_penetration())
+    lifted = sim.object_com()[2] - z0
+    ref_local = _palm_frame_of(sim, palm, sim.object_com())
+    slip = 0.0
+    for _ in range(int(round(hold_s / 0.05))):
+        sim.step(1)
+        slip = max(slip, float(np.linalg.norm(_palm_frame_of(sim, palm, sim.object_com()) - ref_local)))
+        pen = max(pen, sim.max_penetration())
+    steps = 20
+    start = pose.copy()
+    for k in range(1, steps + 1):
+        pose = start.copy()
+        pose[0] -= carry * k / steps
+        c = top.copy()
+        c[:6] = sim.arm_ik(palm, pose[:3], pose[3:], top)[0][:6]
+        top = c
+        sim.set_ctrl(sim.ctrl_for_qpos(c))
+        sim.step(1)
+        slip = max(slip, float(np.linalg.norm(_palm_frame_of(sim, palm, sim.object_com()) - ref_local)))
+        pen = max(pen, sim.max_penetration())
+    for _ in range(4):
+        sim.step(1)
+        slip = max(slip, float(np.linalg.norm(_palm_frame_of(sim, palm, sim.object_com()) - ref_local)))
+    return GraspResult(
+        object_id=name, lift=float(lifted), held_lift=float(sim.object_com()[2] - z0),
+        slip=slip, penetration=float(pen), contacts=int(sum(sim.fingertip_contacts())),
+        finite=bool(sim.is_finite()),
+    )
+
+
+def _palm_frame_of(sim, body, p):
+    pos, q = sim.body_pose(body)
+    w, x, y, z = q
+    r = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+    return r.T @ (p - pos)

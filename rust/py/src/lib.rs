@@ -16,6 +16,7 @@ use std::sync::Arc;
 use vividex_core::model::objects;
 use vividex_core::model::robot::Robot;
 use vividex_core::reference::Trajectory;
+use vividex_core::model::hand::Hand;
 use vividex_core::sim::{Scene, SimConfig, Snapshot};
 use vividex_core::tasks::builder::{build_assets, load_robot, Assets, EnvSpec};
 use vividex_core::tasks::imitation::{Evaluation, ImitationTask, RewardTerms, StepResult};
@@ -119,7 +120,11 @@ fn make_spec(
 }
 
 fn sim_config(s: &Bound<'_, PyDict>) -> PyResult<SimConfig> {
-    let mut c = SimConfig::default();
+    sim_config_from(SimConfig::default(), s)
+}
+
+fn sim_config_from(base: SimConfig, s: &Bound<'_, PyDict>) -> PyResult<SimConfig> {
+    let mut c = base;
     for (k, v) in s.iter() {
         let key: String = k.extract()?;
         match key.as_str() {
@@ -573,31 +578,84 @@ impl BatchEnv {
 struct Simulator {
     scene: Scene,
     saved: Option<Snapshot>,
+    hand: Hand,
 }
 
 #[pymethods]
 impl Simulator {
     #[new]
-    #[pyo3(signature = (object=None, data_dir=None, gym_adroit_xml=None, sim=None))]
-    fn new(object: Option<String>, data_dir: Option<PathBuf>, gym_adroit_xml: Option<PathBuf>, sim: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+    #[pyo3(signature = (object=None, data_dir=None, gym_adroit_xml=None, sim=None, hand="adroit"))]
+    fn new(
+        object: Option<String>,
+        data_dir: Option<PathBuf>,
+        gym_adroit_xml: Option<PathBuf>,
+        sim: Option<&Bound<'_, PyDict>>,
+        hand: &str,
+    ) -> PyResult<Self> {
         guard(|| {
-            let robot = Arc::new(load_robot(data_dir.as_deref(), gym_adroit_xml.as_deref()).map_err(to_py)?);
+            let hand = Hand::parse(hand).map_err(to_py)?;
+            let robot = Arc::new(hand.load_robot(data_dir.as_deref(), gym_adroit_xml.as_deref()).map_err(to_py)?);
             let spec = match &object {
                 Some(o) => {
                     let id = objects::resolve_object_id(o, data_dir.as_deref()).map_err(to_py)?;
-                    Some(match &data_dir {
+                    let mut spec = match &data_dir {
                         Some(d) => objects::load_from_data(d, &id).map_err(to_py)?,
                         None => objects::builtin(&id).map_err(to_py)?,
-                    })
+                    };
+                    hand.adapt_object(&mut spec);
+                    Some(spec)
                 }
                 None => None,
             };
             let cfg = match sim {
-                Some(s) => sim_config(s)?,
-                None => SimConfig::default(),
+                Some(s) => sim_config_from(hand.sim_config(), s)?,
+                None => hand.sim_config(),
             };
-            Ok(Simulator { scene: Scene::new(robot, spec, cfg).map_err(to_py)?, saved: None })
+            Ok(Simulator { scene: Scene::new(robot, spec, cfg).map_err(to_py)?, saved: None, hand })
         })
+    }
+
+    /// `"adroit"` or `"allegro"`.
+    #[getter]
+    fn hand(&self) -> &'static str {
+        self.hand.name()
+    }
+
+    /// Palm body name.
+    #[getter]
+    fn palm_body(&self) -> &'static str {
+        self.hand.palm_body()
+    }
+
+    /// Arm joints `[0, n_arm)` of `q0` moved by damped least squares so that body `body` reaches
+    /// the world pose (`pos` (3,), `quat` wxyz (4,)); returns (q, position error m, angle error rad).
+    #[pyo3(signature = (body, pos, quat, q0, n_arm=6, iterations=200))]
+    fn arm_ik<'py>(
+        &self,
+        py: Python<'py>,
+        body: &str,
+        pos: PyReadonlyArray1<f64>,
+        quat: PyReadonlyArray1<f64>,
+        q0: PyReadonlyArray1<f64>,
+        n_arm: usize,
+        iterations: usize,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, f64)> {
+        let robot = &self.scene.robot;
+        let i = robot.body_index(body).ok_or_else(|| to_py(VividexError::unknown("body", body, &[])))?;
+        let (p, q, q0) = (pos.as_slice()?, quat.as_slice()?, q0.as_slice()?);
+        if p.len() != 3 || q.len() != 4 || q0.len() != robot.dof() || n_arm > robot.dof() {
+            return Err(PyValueError::new_err(format!(
+                "arm_ik needs pos (3,), quat (4,), q0 ({},) and n_arm <= {}",
+                robot.dof(),
+                robot.dof()
+            )));
+        }
+        let target = rapier3d::na::Isometry3::from_parts(
+            rapier3d::na::Translation3::new(p[0], p[1], p[2]),
+            vividex_core::math::quat_wxyz([q[0], q[1], q[2], q[3]]),
+        );
+        let (sol, ep, ew) = vividex_core::model::ik::solve_pose(robot, q0, i, 0..n_arm, &target, iterations);
+        Ok((PyArray1::from_vec(py, sol), ep, ew))
     }
 
     #[getter]
@@ -724,10 +782,13 @@ impl Simulator {
         Ok(())
     }
 
-    /// Per-fingertip contact with the object (thumb, index, middle, ring, little).
+    /// Per-fingertip contact with the object (thumb, index, middle, ring[, little]).
     fn fingertip_contacts(&self) -> Vec<bool> {
-        ["thdistal", "ffdistal", "mfdistal", "rfdistal", "lfdistal"]
-            .iter()
+        let tips: &[&str] = match self.hand {
+            Hand::Adroit => &["thdistal", "ffdistal", "mfdistal", "rfdistal", "lfdistal"],
+            Hand::Allegro => self.hand.fingertip_bodies(),
+        };
+        tips.iter()
             .map(|n| self.scene.robot.body_index(n).map(|i| self.scene.body_touches_object(i)).unwrap_or(false))
             .collect()
     }
@@ -840,6 +901,35 @@ fn load_trajectory<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, P
     })
 }
 
+/// World poses of the palm and the 4 fingertips of the floating Allegro hand for reference qpos
+/// rows (T, 22) of `trajectories/allegro`: array (T, 5, 7) of position + quaternion wxyz.
+#[pyfunction]
+fn allegro_reference_poses<'py>(py: Python<'py>, data_dir: PathBuf, qpos: PyReadonlyArray2<f64>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    guard(|| {
+        let robot = vividex_core::model::ur5_allegro::load_floating(Some(&data_dir)).map_err(to_py)?;
+        let q = qpos.as_array();
+        if q.ncols() != robot.dof() {
+            return Err(PyValueError::new_err(format!("qpos must have shape (T, {}), got {:?}", robot.dof(), q.shape())));
+        }
+        let idx: Vec<usize> =
+            vividex_core::model::ur5_allegro::JPOS_BODIES.iter().map(|b| robot.body_index(b).unwrap()).collect();
+        let out: Vec<Vec<Vec<f64>>> = q
+            .rows()
+            .into_iter()
+            .map(|row| {
+                let fk = robot.forward_kinematics(&row.to_vec());
+                idx.iter()
+                    .map(|&i| {
+                        let (t, r) = (fk[i].translation.vector, fk[i].rotation);
+                        vec![t.x, t.y, t.z, r.w, r.i, r.j, r.k]
+                    })
+                    .collect()
+            })
+            .collect();
+        PyArray3::from_vec3(py, &out).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    })
+}
+
 /// Ids and short names of the built-in object stand-ins.
 #[pyfunction]
 fn builtin_objects() -> Vec<(String, String)> {
@@ -860,6 +950,7 @@ fn _vividex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(forward_kinematics, m)?)?;
     m.add_function(wrap_pyfunction!(load_trajectory, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_objects, m)?)?;
+    m.add_function(wrap_pyfunction!(allegro_reference_poses, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     m.add("VividexDataError", m.py().get_type::<VividexDataError>())?;
     m.add("UnknownNameError", m.py().get_type::<UnknownNameError>())?;

@@ -1,6 +1,7 @@
 //! Robot and object descriptions: MJCF reading, the Adroit hand, YCB objects and stand-ins.
 
 pub mod adroit;
+pub mod hand;
 pub mod ik;
 pub mod mjcf;
 pub mod objects;

@@ -15,6 +15,9 @@ pub struct Actuator {
     pub ctrlrange: (f64, f64),
     /// Stiffness of the position servo (N/m or Nm/rad).
     pub kp: f64,
+    /// Largest servo force (N or Nm), `None` for unlimited (MJCF servos). The scene enforces it
+    /// by keeping the spring's rest point within `force_limit / kp` of the joint every substep.
+    pub force_limit: Option<f64>,
 }
 
 /// An equality coupling `q[follower] = coeff * q[leader]` derived from a two-joint fixed tendon
@@ -90,7 +93,7 @@ impl Robot {
                     -bias1
                 }
             };
-            actuators.push(Actuator { name: a.name.clone(), joint: j, ctrlrange: a.ctrlrange, kp });
+            actuators.push(Actuator { name: a.name.clone(), joint: j, ctrlrange: a.ctrlrange, kp, force_limit: None });
         }
         let mut couplings = Vec::new();
         for t in &model.tendons {

@@ -68,6 +68,8 @@ pub const JPOS_BODIES: [&str; 5] = [
 ];
 
 /// PD drive of the arm joints (stiffness Nm/rad, damping Nms/rad, force limit Nm). Spec section 3 ([SP]).
+/// The arm's force limit is not applied: with damping towards zero velocity (the scene has no
+/// velocity targets) 500 Nm would cap the arm at 500 / 4e4 = 0.0125 rad/s; only the fingers' is.
 pub const ARM_DRIVE: (f64, f64, f64) = (2e5, 4e4, 500.0);
 /// PD drive of the finger joints. Spec section 3 ([SP]).
 pub const FINGER_DRIVE: (f64, f64, f64) = (200.0, 60.0, 10.0);
@@ -142,19 +144,37 @@ fn drive_of(qi: usize) -> (f64, f64, f64) {
     }
 }
 
+/// Edits joint `qi` in both copies a [`Robot`] keeps (`joints` and its body's `joints`).
+fn edit_joint(robot: &mut Robot, qi: usize, f: impl Fn(&mut JointSpec)) {
+    let (body, ref mut j) = robot.joints[qi];
+    f(j);
+    let name = j.name.clone();
+    for bj in robot.bodies[body].joints.iter_mut().filter(|bj| bj.name == name) {
+        f(bj);
+    }
+}
+
 /// Sets joint damping / armature from the drives and adds one position actuator per joint.
 fn add_drives(robot: &mut Robot) {
-    let limits = robot.joint_limits();
-    for (qi, (_, j)) in robot.joints.iter_mut().enumerate() {
+    for qi in 0..robot.dof() {
         let (_, damping, _) = drive_of(qi);
-        j.damping = damping;
-        j.armature = ARMATURE;
+        edit_joint(robot, qi, |j| {
+            j.damping = damping;
+            j.armature = ARMATURE;
+        });
     }
+    let limits = robot.joint_limits();
     robot.actuators = robot
         .joints
         .iter()
         .enumerate()
-        .map(|(qi, (_, j))| Actuator { name: format!("drive_{}", j.name), joint: qi, ctrlrange: limits[qi], kp: drive_of(qi).0 })
+        .map(|(qi, (_, j))| Actuator {
+            name: format!("drive_{}", j.name),
+            joint: qi,
+            ctrlrange: limits[qi],
+            kp: drive_of(qi).0,
+            force_limit: None,
+        })
         .collect();
 }
 
@@ -171,8 +191,8 @@ pub fn load(data_dir: Option<&Path>) -> Result<Robot> {
         }
     }
     robot.base = Isometry3::from_parts(Translation3::from(Vector3::from(BASE_POSITION)), UnitQuaternion::identity());
-    for (_, j) in robot.joints.iter_mut().take(ARM_DOF) {
-        j.range = Some(ARM_JOINT_RANGE);
+    for qi in 0..ARM_DOF {
+        edit_joint(&mut robot, qi, |j| j.range = Some(ARM_JOINT_RANGE));
     }
     add_drives(&mut robot);
     Ok(robot)

@@ -84,11 +84,15 @@ impl Default for SimConfig {
 
 impl SimConfig {
     /// The SAPIEN version's settings ([SP], UR5 + Allegro): 5 ms x 10 substeps = 20 Hz (spec
-    /// section 3); table top 1.125 x 1.08 m centred at (0.5625, 0) (spec section 6).
+    /// section 3); table top 1.125 x 1.08 m centred at (0.5625, 0) (spec section 6). Contacts at
+    /// 100 Hz instead of 30: rapier's soft contacts yield in proportion to 1 / f^2 and the
+    /// Allegro's finger drives (200 Nm/rad) pressed 5-25 mm into the objects at 30 Hz
+    /// (docs/allegro.md); PhysX's contacts are rigid.
     pub fn sapien() -> Self {
         Self {
             timestep: 0.005,
             substeps: 10,
+            contact_frequency: 100.0,
             table_center: [0.5625, 0.0],
             table_half_extents: [0.5625, 0.54],
             ..Self::default()
@@ -159,6 +163,8 @@ pub struct Scene {
     pub object: Option<ObjectHandles>,
     /// Per actuator: qpos index, kp.
     actuator_dof: Vec<(usize, f64)>,
+    /// Actuators with a force limit: (actuator index, limit / kp).
+    force_limited: Vec<(usize, f64)>,
 }
 
 fn v(x: &Vector3<f64>) -> Vector {
@@ -393,6 +399,12 @@ impl Scene {
             }
         }
         let actuator_dof: Vec<(usize, f64)> = robot.actuators.iter().map(|a| (a.joint, a.kp)).collect();
+        let force_limited: Vec<(usize, f64)> = robot
+            .actuators
+            .iter()
+            .enumerate()
+            .filter_map(|(i, a)| a.force_limit.filter(|_| a.kp > 0.0).map(|f| (i, f / a.kp)))
+            .collect();
 
         // Object.
         let object = match object {
@@ -448,6 +460,7 @@ impl Scene {
             marker,
             object,
             actuator_dof,
+            force_limited,
         };
         let zero = vec![0.0; scene.robot.dof()];
         scene.set_qpos(&zero)?;
@@ -577,7 +590,30 @@ impl Scene {
     /// Advances one control step (`substeps` physics steps) with the current targets.
     pub fn step(&mut self) {
         for _ in 0..self.config.substeps {
+            self.limit_servo_forces();
             self.physics_step();
+        }
+    }
+
+    /// Force-limited servos: the spring rest point is kept within `limit / kp` of the joint, so
+    /// the spring force never exceeds the limit (no-op for robots without limits, e.g. Adroit).
+    fn limit_servo_forces(&mut self) {
+        if self.force_limited.is_empty() {
+            return;
+        }
+        let q = self.qpos();
+        let updates: Vec<(Dof, f64, f64)> = self
+            .force_limited
+            .iter()
+            .map(|&(a, reach)| {
+                let (j, kp) = self.actuator_dof[a];
+                let rest = q[j] + (self.state.ctrl[a] - q[j]).clamp(-reach, reach);
+                (self.dofs[j], kp, rest)
+            })
+            .collect();
+        let mb = self.mb_mut();
+        for (d, kp, rest) in updates {
+            mb.link_mut(d.link).unwrap().joint.set_spring(d.axis, kp as Real, rest as Real);
         }
     }
 

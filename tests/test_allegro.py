@@ -1,0 +1,60 @@
+"""The Allegro hand on the UR5 arm (hand="allegro"): model, IK access, scripted grasps, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import PROTOCOL1
+from vividex_envs import _vividex
+from vividex_envs.grasp_check import scripted_grasp_allegro
+
+GRASP_OBJECTS = ["006_mustard_bottle", "005_tomato_soup_can", "004_sugar_box"]
+
+
+def allegro_traj(data_dir, name):
+    return str(data_dir / "trajectories" / "allegro" / f"{name}.npz")
+
+
+def test_simulator_builds_the_arm_with_sapien_settings(data_dir):
+    sim = _vividex.Simulator(object="006_mustard_bottle", data_dir=str(data_dir), hand="allegro")
+    assert sim.hand == "allegro" and sim.dof == 22
+    assert sim.joint_names[:6][0] == "right_shoulder_pan_joint"
+    assert sim.actuator_kp[0] == 2e5 and sim.actuator_kp[6] == 200.0
+    # SAPIEN object material: density 1000 (the Adroit scene's 1250 gives 0.897 kg).
+    assert abs(sim.object_mass - 0.897 * 1000 / 1250) < 0.01
+
+
+def test_reference_palm_pose_is_reachable_and_fk_matches_jpos(data_dir):
+    d = np.load(allegro_traj(data_dir, PROTOCOL1["006_mustard_bottle"]))
+    poses = _vividex.allegro_reference_poses(str(data_dir), d["robot_qpos"])
+    assert poses.shape == (len(d["robot_qpos"]), 5, 7)
+    np.testing.assert_allclose(poses[:10, :, :3], d["robot_jpos"][:10], atol=1e-9)
+    sim = _vividex.Simulator(data_dir=str(data_dir), hand="allegro")
+    p = int(d["pregrasp_step"])
+    q0 = np.concatenate([np.deg2rad([89, -116, 147, -31, 89, 90]), d["robot_qpos"][p, 6:]])
+    target = poses[p, 0].copy()
+    target[:2] += 0.35
+    q, ep, ew = sim.arm_ik(sim.palm_body, target[:3], target[3:], q0)
+    assert ep < 1e-4 and ew < 1e-3
+    sim.set_qpos(q)
+    pos, _ = sim.body_pose(sim.palm_body)
+    np.testing.assert_allclose(pos, target[:3], atol=1e-4)
+
+
+@pytest.mark.parametrize("obj", GRASP_OBJECTS)
+def test_allegro_scripted_grasp_lifts_holds_and_carries(data_dir, obj):
+    r = scripted_grasp_allegro(allegro_traj(data_dir, PROTOCOL1[obj]), str(data_dir))
+    assert r.finite
+    assert r.lift >= 0.099, f"lifted only {r.lift:.3f} m"
+    assert r.held_lift >= 0.095, f"dropped to {r.held_lift:.3f} m after hold and carry"
+    assert r.slip < 0.01, f"slip relative to the palm {r.slip * 1000:.1f} mm"
+    assert r.penetration < 0.003, f"penetration {r.penetration * 1000:.1f} mm"
+    assert r.contacts >= 3
+
+
+def test_unknown_hand_and_missing_data_are_clear_errors(data_dir):
+    with pytest.raises(_vividex.UnknownNameError, match="hand"):
+        _vividex.Simulator(data_dir=str(data_dir), hand="shadow")
+    with pytest.raises(FileNotFoundError, match="data directory"):
+        _vividex.Simulator(hand="allegro")
