@@ -223,3 +223,47 @@ fn scene_holds_and_tracks_with_the_arm() {
     }
     assert!(scene.is_finite());
 }
+
+#[test]
+fn twist_action_moves_the_simulated_palm_as_commanded() {
+    use std::sync::Arc;
+    use vividex_core::sim::{Scene, SimConfig};
+    use vividex_core::tasks::arm_action::{ArmActionMode, ArmHandAction};
+    let Some(dir) = data_dir() else { return };
+    let robot = Arc::new(ur5_allegro::load(Some(&dir)).unwrap());
+    let palm = robot.body_index(ur5_allegro::PALM_BODY).unwrap();
+    let cfg = SimConfig::sapien();
+    let mut scene = Scene::new(robot.clone(), None, cfg.clone()).unwrap();
+    let q0 = ur5_allegro::initial_qpos(&robot);
+    scene.set_qpos(&q0).unwrap();
+    scene.set_ctrl(&scene.ctrl_for_qpos(&q0)).unwrap();
+    let act = ArmHandAction { mode: ArmActionMode::Twist, arm_dof: 6, palm, dt: cfg.control_dt() };
+    // 0.1 m/s along -x, 0.05 m/s up, 0.2 rad/s about z, for 1 s (20 control steps at 20 Hz),
+    // fingers held at 0.
+    let mut a = vec![0.0; 22];
+    a[0] = -0.1;
+    a[2] = 0.05;
+    a[5] = 0.2;
+    let limits = robot.joint_limits();
+    for i in 6..22 {
+        a[i] = (0.0f64.clamp(limits[i].0, limits[i].1) - 0.5 * (limits[i].0 + limits[i].1)) / (0.5 * (limits[i].1 - limits[i].0));
+    }
+    let start = scene.body_pose(palm);
+    let mut cmd: Vec<f64> = q0.clone();
+    for _ in 0..20 {
+        // The targets integrate from the last targets (the drive lag would otherwise eat the motion).
+        cmd = act.targets(&robot, &cmd, &a, None).unwrap();
+        scene.set_ctrl(&scene.ctrl_for_qpos(&cmd)).unwrap();
+        scene.step();
+    }
+    for _ in 0..10 {
+        scene.step();
+    }
+    let moved = vividex_core::model::ik::pose_error(&start, &scene.body_pose(palm));
+    let want = [-0.1, 0.0, 0.05, 0.0, 0.0, 0.2];
+    let lin: f64 = (0..3).map(|k| (moved[k] - want[k]).powi(2)).sum::<f64>().sqrt();
+    let ang: f64 = (3..6).map(|k| (moved[k] - want[k]).powi(2)).sum::<f64>().sqrt();
+    eprintln!("twist action, 1 s + 0.5 s settle: palm moved {:?}; error {lin:.4} m, {ang:.4} rad", moved.as_slice());
+    // Measured: 6.5 mm of the 112 mm path, 1.7 mrad (the DLS damping, the drives' lag).
+    assert!(lin < 0.012 && ang < 0.01, "palm moved {moved:?}, wanted {want:?}");
+}

@@ -1,5 +1,6 @@
 //! Tasks: the trajectory-guided imitation task and its per-task constants.
 
+pub mod arm_action;
 pub mod builder;
 pub mod imitation;
 pub mod params;
