@@ -19,6 +19,10 @@ What is measured
    hold 2 s, carry 10 cm), holding the object in the closed hand from the squeeze on. Reported per control step two ways: the whole call (building the simulator and
    the Python script included) and the time inside ``Simulator.step`` only. The MuJoCo peer has no
    counterpart of this scenario.
+3. **The same scripted grasp with the Allegro hand on the UR5** (``hand="allegro"``,
+   ``grasp_check.scripted_grasp_allegro``, SAPIEN setting 5 ms x 10 per 50 ms control step) on the
+   mustard bottle, tomato soup can and sugar box Allegro references, when the data has them. For
+   information (no peer); not part of the ratio.
 
 Settings: the headline numbers use the upstream physics (2.5 ms timestep x 10 substeps per 25 ms
 control step). ``ALT 5ms x5`` rows use ``sim={"timestep": 0.005, "substeps": 5}`` (same 25 ms
@@ -40,6 +44,7 @@ import argparse
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -106,14 +111,16 @@ class _CountingModule:
         return getattr(_vividex, name)
 
 
-def grasp_ours(traj_path: str, data_dir: str, sim_options: dict | None) -> tuple[float, float, int, object]:
+def grasp_ours(traj_path: str, data_dir: str, sim_options: dict | None,
+               script=None) -> tuple[float, float, int, object]:
     """One scripted grasp: (ms per control step for the whole call, ms per step inside step(), steps, result)."""
+    script = script or grasp_check.scripted_grasp
     original = grasp_check._vividex
     grasp_check._vividex = _CountingModule()
     _CountingSimulator.instances.clear()
     try:
         t0 = time.perf_counter()
-        result = grasp_check.scripted_grasp(traj_path, data_dir, sim_options)
+        result = script(traj_path, data_dir, sim_options)
         wall = time.perf_counter() - t0
     finally:
         grasp_check._vividex = original
@@ -197,6 +204,26 @@ def main() -> int:
             inside = statistics.median(r[1] for r in runs)
             steps, res = runs[-1][2], runs[-1][3]
             print(f"{C.short_name(seq):<22}{label:<15}{steps:>6}{whole:>12.3f}{inside:>11.3f}"
+                  f"{100 * res.lift:>9.1f}{100 * res.held_lift:>9.1f}{1000 * res.slip:>9.1f}{res.contacts:>6}"
+                  f"{load.stop():>12.2f}")
+
+    allegro_dir = Path(a.data) / "trajectories" / "allegro"
+    if allegro_dir.is_dir():
+        print()
+        print("Scripted grasp with the Allegro hand on the UR5 (hand='allegro', SAPIEN setting 5 ms x 10 = 50 ms")
+        print("control step; grasp_check.scripted_grasp_allegro), ms per 50 ms control step and per 5 ms physics step")
+        hdr = (f"{'object':<22}{'steps':>6}{'whole call':>12}{'in step()':>11}{'per 5ms':>9}"
+               f"{'lift cm':>9}{'held cm':>9}{'slip mm':>9}{'tips':>6}{'other load':>12}")
+        print(hdr)
+        print("-" * len(hdr))
+        for seq in C.SEQUENCES[:3]:
+            load.start()
+            path = str(allegro_dir / f"{seq}.npz")
+            runs = [grasp_ours(path, a.data, None, grasp_check.scripted_grasp_allegro) for _ in range(a.repeats)]
+            whole = statistics.median(r[0] for r in runs)
+            inside = statistics.median(r[1] for r in runs)
+            steps, res = runs[-1][2], runs[-1][3]
+            print(f"{C.short_name(seq):<22}{steps:>6}{whole:>12.3f}{inside:>11.3f}{inside / 10:>9.3f}"
                   f"{100 * res.lift:>9.1f}{100 * res.held_lift:>9.1f}{1000 * res.slip:>9.1f}{res.contacts:>6}"
                   f"{load.stop():>12.2f}")
 
