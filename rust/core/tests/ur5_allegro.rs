@@ -267,3 +267,37 @@ fn twist_action_moves_the_simulated_palm_as_commanded() {
     // Measured: 6.5 mm of the 112 mm path, 1.7 mrad (the DLS damping, the drives' lag).
     assert!(lin < 0.012 && ang < 0.01, "palm moved {moved:?}, wanted {want:?}");
 }
+
+#[test]
+fn allegro_references_convert_to_arm_joints() {
+    use vividex_core::reference::allegro::AllegroTrajectory;
+    let Some(dir) = data_dir() else { return };
+    let arm = ur5_allegro::load(Some(&dir)).unwrap();
+    let floating = ur5_allegro::load_floating(Some(&dir)).unwrap();
+    let tips: Vec<usize> = ur5_allegro::JPOS_BODIES.iter().map(|b| arm.body_index(b).unwrap()).collect();
+    for name in [
+        "ycb-006_mustard_bottle-20200709-subject-01-20200709_143211.npz",
+        "ycb-005_tomato_soup_can-20200709-subject-01-20200709_142853.npz",
+        "ycb-004_sugar_box-20200918-subject-06-20200918_113441.npz",
+    ] {
+        let r = AllegroTrajectory::load(&dir.join("trajectories/allegro").join(name)).unwrap();
+        let (t, ep, ew) = r.to_arm(&arm, &floating, [0.35, 0.35]).unwrap();
+        eprintln!("{name}: {} frames ({} with qpos), worst palm IK {ep:.1e} m {ew:.1e} rad", t.len(), r.qpos_frames);
+        assert!(ep < 1e-4 && ew < 1e-3, "{name}: palm IK {ep} m {ew} rad");
+        assert_eq!(t.robot_qpos[0].len(), 22);
+        // On the frames with qpos, the arm's FK reproduces all five reference points.
+        for f in 0..r.qpos_frames {
+            let fk = arm.forward_kinematics(&t.robot_qpos[f]);
+            for (k, &b) in tips.iter().enumerate() {
+                let e = (fk[b].translation.vector - t.robot_jpos[f][k]).norm();
+                assert!(e < 2e-4, "{name} frame {f} point {k}: {e} m");
+            }
+        }
+        assert!((t.object_translation[0].x - 0.35).abs() < 1e-9);
+    }
+    // Bad input names the key.
+    let err = AllegroTrajectory::load(&dir.join("trajectories/ycb/ycb-006_mustard_bottle-20200709-subject-01-20200709_143211.npz"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("robot_qpos") && err.contains("22"), "{err}");
+}

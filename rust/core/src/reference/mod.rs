@@ -1,5 +1,6 @@
 //! Reference trajectories: npz io, splitting and canonicalisation, per-episode augmentation.
 
+pub mod allegro;
 pub mod augment;
 pub mod npz;
 pub mod trajectory;
