@@ -36,6 +36,9 @@ fn config(alpha: f64, first_frame_iters: Option<usize>, frame_iters: Option<usiz
     }
 }
 
+/// (qpos (T, dof), keypoint_error (T,), iterations (T,)).
+type RetargetArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<usize>>);
+
 /// Eq. 1 for `targets` (T, K, 3) of the K bodies `link_names`: returns (qpos (T, dof),
 /// keypoint_error (T,), iterations (T,)).
 #[pyfunction]
@@ -52,7 +55,7 @@ fn retarget_keypoints<'py>(
     gym_adroit_xml: Option<PathBuf>,
     first_frame_iters: Option<usize>,
     frame_iters: Option<usize>,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<usize>>)> {
+) -> PyResult<RetargetArrays<'py>> {
     guard(|| {
         let r = load(robot, &data_dir, &gym_adroit_xml)?;
         let a = targets.as_array();

@@ -159,8 +159,8 @@ impl<'a> Retargeter<'a> {
                 set[v] = true;
             }
         }
-        for v in 0..self.n {
-            z[v] = clamp_finite(z[v], self.lo[v], self.hi[v]);
+        for (v, zv) in z.iter_mut().enumerate() {
+            *zv = clamp_finite(*zv, self.lo[v], self.hi[v]);
         }
         z
     }
