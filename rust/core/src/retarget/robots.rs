@@ -25,19 +25,12 @@ pub const UR5_ALLEGRO_JPOS_BODIES: [&str; 5] = [
 ///
 /// * `"adroit"`: the upstream hand from `data_dir`, else gymnasium-robotics' `adroit_relocate.xml`
 ///   (`gym_adroit_xml`) patched (the same loader as the environments).
-/// * `"ur5_allegro"`: `<data_dir>/robots/ur5_allegro/ur5_allegro.urdf`. Its URDF loader lands from
-///   branch `allegro`; until then this reports it as unavailable. To register it, replace the
-///   `"ur5_allegro"` arm by the loader's call, `crate::model::ur5_allegro::load(data_dir)` on that
-///   branch (it returns a `Robot` named `"ur5_allegro"`; checked in a trial merge of its commit
-///   4abab54: the ur5_allegro test of tests/test_retarget.py then passes).
+/// * `"ur5_allegro"`: [`crate::model::ur5_allegro::load`] (`<data_dir>/robots/ur5_allegro/ur5_allegro.urdf`,
+///   or the built-in description without a data dir).
 pub fn load(name: &str, data_dir: Option<&Path>, gym_adroit_xml: Option<&Path>) -> Result<Robot> {
     match name {
         "adroit" => load_robot(data_dir, gym_adroit_xml),
-        "ur5_allegro" => Err(VividexError::Value(
-            "robot 'ur5_allegro' has no loader in this build yet (URDF loader from branch 'allegro'); \
-             register it in vividex_core::retarget::robots::load"
-                .into(),
-        )),
+        "ur5_allegro" => crate::model::ur5_allegro::load(data_dir),
         other => Err(VividexError::unknown("robot", other, &ROBOT_NAMES)),
     }
 }
