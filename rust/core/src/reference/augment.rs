@@ -189,16 +189,25 @@ pub fn augment(reference: &Reference, root: Option<&RootFrame>, m: &Isometry3<f6
     };
     for k in 1..=n {
         let d = if dist > 0.0 { delta / dist * tail.waypoint_spacing * k as f64 } else { Vector3::zeros() };
-        let frac = (k as f64 * tail.waypoint_spacing / dist.max(1e-9)).min(1.0);
+        // Pour and place: the rotation grows linearly over the waypoints, reaching the full angle
+        // at the last one ([MJ] `reference.py`: rotation_step = angle / num_step).
+        let frac = k as f64 / n as f64;
         push(last + d, rot_at(frac), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
     }
-    push(goal, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
     if let TailMode::Place { descent_steps, descent, .. } = tail.mode {
+        // [MJ]: no goal frame; the descent starts at the last waypoint (the goal when there is
+        // none) and its last frame is the episode goal.
+        let start = if n == 0 { goal } else { *object_pos.last().unwrap() };
+        if n == 0 {
+            push(goal, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
+        }
         for k in 1..=descent_steps {
-            let pos = goal - Vector3::new(0.0, 0.0, descent * k as f64);
+            let pos = start - Vector3::new(0.0, 0.0, descent * k as f64);
             push(pos, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
         }
         goal = *object_pos.last().unwrap();
+    } else {
+        push(goal, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
     }
     EpisodeReference { pre_qpos, pre_jpos, qpos, jpos, object_pos, object_quat, goal }
 }

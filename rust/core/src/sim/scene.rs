@@ -28,6 +28,10 @@ const GROUP_HAND: Group = Group::GROUP_1;
 const GROUP_OBJECT: Group = Group::GROUP_2;
 /// Collision group of the table.
 const GROUP_TABLE: Group = Group::GROUP_3;
+/// Collision group of particles (pour): they collide with everything, each other included.
+const GROUP_PARTICLE: Group = Group::GROUP_4;
+/// Collision group of an object's particle-only lining (see [`Scene::line_object_for_particles`]).
+const GROUP_OBJECT_LINING: Group = Group::GROUP_5;
 
 /// Radius of the goal marker sphere (m); it is drawn, never simulated.
 const MARKER_RADIUS: f64 = 0.02;
@@ -139,6 +143,8 @@ pub struct Scene {
     /// The goal marker: a visual-only sphere on a kinematic body, in no collision group.
     pub marker: RigidBodyHandle,
     pub object: Option<ObjectHandles>,
+    /// Further free bodies of a task (containers, particles), see [`Scene::add_body`].
+    pub extras: Vec<RigidBodyHandle>,
     /// Per actuator: qpos index, kp.
     actuator_dof: Vec<(usize, f64)>,
 }
@@ -200,7 +206,7 @@ impl Scene {
                 .translation(Vector::new(0.0, 0.0, -0.025))
                 .friction(1.0)
                 .friction_combine_rule(CoefficientCombineRule::Max)
-                .collision_groups(groups(GROUP_TABLE, GROUP_HAND | GROUP_OBJECT))
+                .collision_groups(groups(GROUP_TABLE, GROUP_HAND | GROUP_OBJECT | GROUP_PARTICLE))
                 .build(),
             table_rb,
             &mut bodies,
@@ -324,7 +330,7 @@ impl Scene {
                         .density(0.0)
                         .friction(g.friction as Real)
                         .friction_combine_rule(CoefficientCombineRule::Max)
-                        .collision_groups(groups(GROUP_HAND, GROUP_OBJECT | GROUP_TABLE))
+                        .collision_groups(groups(GROUP_HAND, GROUP_OBJECT | GROUP_TABLE | GROUP_PARTICLE))
                         .build(),
                     rb,
                     &mut bodies,
@@ -427,6 +433,7 @@ impl Scene {
             table,
             marker,
             object,
+            extras: vec![],
             actuator_dof,
         };
         let zero = vec![0.0; scene.robot.dof()];
@@ -445,28 +452,12 @@ impl Scene {
         let mut handles = vec![];
         let mut lowest = Real::MAX;
         for (k, piece) in spec.pieces.iter().enumerate() {
-            let (shape, local) = match piece {
-                Piece::Convex { points } => {
-                    let pts: Vec<Vector> = points.iter().map(|p| v(&p.coords)).collect();
-                    let s = SharedShape::convex_hull(&pts).ok_or_else(|| {
-                        VividexError::Value(format!("object {}: piece {k} has a degenerate convex hull", spec.id))
-                    })?;
-                    (s, Isometry3::identity())
-                }
-                Piece::Cuboid { half, pose } => (SharedShape::cuboid(half.x as Real, half.y as Real, half.z as Real), *pose),
-                Piece::Cylinder { radius, half_height, pose } => (
-                    SharedShape::cylinder(*half_height as Real, *radius as Real),
-                    pose * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
-                ),
-                Piece::Capsule { radius, half_height, pose } => {
-                    (SharedShape::capsule_z(*half_height as Real, *radius as Real), *pose)
-                }
-            };
+            let (shape, local) = piece_shape(piece, &spec.id, k)?;
             let mut builder = ColliderBuilder::new(shape)
                 .position(self::pose(&local))
                 .friction(spec.friction as Real)
                 .friction_combine_rule(CoefficientCombineRule::Max)
-                .collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_TABLE | GROUP_OBJECT));
+                .collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_TABLE | GROUP_OBJECT | GROUP_PARTICLE));
             builder = match &spec.piece_masses {
                 Some(m) => builder.mass(m[k] as Real),
                 None => builder.density(spec.density as Real),
@@ -478,6 +469,108 @@ impl Scene {
         // Start upright, resting on the table (the MJCF origin height is not always the resting one).
         bodies[body].set_translation(Vector::new(0.0, 0.0, -lowest), true);
         Ok(ObjectHandles { body, colliders: handles, spec })
+    }
+
+    /// Adds a free dynamic body made of `pieces` (object frame) with the given total mass, at
+    /// `pose`; it collides like the manipulated object (hand, table, objects, particles).
+    /// Returns its index in [`Scene::extras`]. Bodies added before [`Scene::snapshot`] are part
+    /// of the snapshot.
+    pub fn add_body(&mut self, id: &str, pieces: &[Piece], mass: f64, friction: f64, pose: &Isometry3<f64>) -> Result<usize> {
+        let volume: f64 = pieces.iter().map(crate::model::objects::piece_volume).sum();
+        if !(mass > 0.0 && volume > 0.0) {
+            return Err(VividexError::Value(format!("body {id}: mass ({mass}) and volume ({volume}) must be positive")));
+        }
+        let PhysState { bodies, colliders, .. } = &mut self.state;
+        let body = bodies.insert(RigidBodyBuilder::dynamic().pose(self::pose(pose)).can_sleep(false).build());
+        for (k, piece) in pieces.iter().enumerate() {
+            let (shape, local) = piece_shape(piece, id, k)?;
+            let c = ColliderBuilder::new(shape)
+                .position(self::pose(&local))
+                .density((mass / volume) as Real)
+                .friction(friction as Real)
+                .friction_combine_rule(CoefficientCombineRule::Max)
+                .collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_TABLE | GROUP_OBJECT | GROUP_PARTICLE))
+                .build();
+            colliders.insert_with_parent(c, body, bodies);
+        }
+        self.extras.push(body);
+        Ok(self.extras.len() - 1)
+    }
+
+    /// Adds a free ball (a particle) of `radius` and `mass` at `center`, with linear damping
+    /// `damping` (1/s). Returns its index in [`Scene::extras`].
+    pub fn add_ball(&mut self, radius: f64, mass: f64, friction: f64, damping: f64, center: &Vector3<f64>) -> usize {
+        let PhysState { bodies, colliders, .. } = &mut self.state;
+        let body = bodies.insert(
+            RigidBodyBuilder::dynamic().translation(v(center)).linear_damping(damping as Real).can_sleep(false).build(),
+        );
+        let c = ColliderBuilder::ball(radius as Real)
+            .mass(mass as Real)
+            .friction(friction as Real)
+            .friction_combine_rule(CoefficientCombineRule::Max)
+            .collision_groups(groups(GROUP_PARTICLE, GROUP_HAND | GROUP_TABLE | GROUP_OBJECT | GROUP_PARTICLE | GROUP_OBJECT_LINING))
+            .build();
+        colliders.insert_with_parent(c, body, bodies);
+        self.extras.push(body);
+        self.extras.len() - 1
+    }
+
+    /// Gives the object a particle-only lining: `pieces` (object frame, massless) collide with the
+    /// particles only, and the object's own pieces stop colliding with them. Used for the pour
+    /// mug, whose YCB convex-hull pieces let resting 1 cm balls sink by several millimetres (and a
+    /// convex-hull object sinks into the table: 2 mm for a 8.5 cm disc, 4 mm for 25 cm, where the
+    /// same cylinder primitive rests exactly); primitives are exact. The object's dynamics with
+    /// the hand and the table are unchanged.
+    pub fn line_object_for_particles(&mut self, pieces: &[Piece]) -> Result<()> {
+        let Some(o) = &self.object else { return Ok(()) };
+        let (body, handles, friction) = (o.body, o.colliders.clone(), o.spec.friction);
+        for h in handles {
+            self.state.colliders[h].set_collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_TABLE | GROUP_OBJECT));
+        }
+        for (k, piece) in pieces.iter().enumerate() {
+            let (shape, local) = piece_shape(piece, "lining", k)?;
+            let c = ColliderBuilder::new(shape)
+                .position(pose(&local))
+                .density(0.0)
+                .friction(friction as Real)
+                .friction_combine_rule(CoefficientCombineRule::Max)
+                .collision_groups(groups(GROUP_OBJECT_LINING, GROUP_PARTICLE))
+                .build();
+            let PhysState { bodies, colliders, .. } = &mut self.state;
+            colliders.insert_with_parent(c, body, bodies);
+        }
+        Ok(())
+    }
+
+    /// World pose of extra body `i`.
+    pub fn extra_pose(&self, i: usize) -> Isometry3<f64> {
+        to_iso(self.state.bodies[self.extras[i]].position())
+    }
+
+    /// World linear and angular velocity of extra body `i`.
+    pub fn extra_velocity(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let rb = &self.state.bodies[self.extras[i]];
+        (to_v3(rb.linvel()), to_v3(rb.angvel()))
+    }
+
+    /// Teleports extra body `i` with zero velocity.
+    pub fn set_extra_pose(&mut self, i: usize, iso: &Isometry3<f64>) {
+        let rb = &mut self.state.bodies[self.extras[i]];
+        rb.set_position(pose(iso), true);
+        rb.set_linvel(Vector::ZERO, true);
+        rb.set_angvel(Vector::ZERO, true);
+    }
+
+    /// Lowest point (world z) of extra body `i`'s colliders.
+    pub fn extra_lowest_z(&self, i: usize) -> f64 {
+        let rb = &self.state.bodies[self.extras[i]];
+        rb.colliders()
+            .iter()
+            .map(|&c| {
+                let col = &self.state.colliders[c];
+                col.shape().compute_aabb(col.position()).mins.z as f64
+            })
+            .fold(f64::INFINITY, f64::min)
     }
 
     fn mb(&self) -> &Multibody {
@@ -669,7 +762,8 @@ impl Scene {
         }
     }
 
-    fn pair_touching(&self, a: ColliderHandle, b: ColliderHandle) -> bool {
+    /// Whether colliders `a` and `b` are in contact.
+    pub fn pair_touching(&self, a: ColliderHandle, b: ColliderHandle) -> bool {
         self.state
             .narrow_phase
             .contact_pair(a, b)
@@ -781,6 +875,41 @@ impl Scene {
     pub fn bodies(&self) -> &RigidBodySet {
         &self.state.bodies
     }
+}
+
+/// The rapier shape of an object piece and its pose in the body frame.
+pub fn piece_shape(piece: &Piece, id: &str, k: usize) -> Result<(SharedShape, Isometry3<f64>)> {
+    Ok(match piece {
+        Piece::Convex { points } => {
+            let pts: Vec<Vector> = points.iter().map(|p| v(&p.coords)).collect();
+            let s = SharedShape::convex_hull(&pts)
+                .ok_or_else(|| VividexError::Value(format!("object {id}: piece {k} has a degenerate convex hull")))?;
+            (s, Isometry3::identity())
+        }
+        Piece::Cuboid { half, pose } => (SharedShape::cuboid(half.x as Real, half.y as Real, half.z as Real), *pose),
+        Piece::Cylinder { radius, half_height, pose } => (
+            SharedShape::cylinder(*half_height as Real, *radius as Real),
+            pose * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+        ),
+        Piece::Capsule { radius, half_height, pose } => (SharedShape::capsule_z(*half_height as Real, *radius as Real), *pose),
+    })
+}
+
+/// Axis-aligned bounds (body frame) of a piece.
+pub fn piece_aabb(piece: &Piece, k: usize) -> Result<(Vector3<f64>, Vector3<f64>)> {
+    let (shape, local) = piece_shape(piece, "", k)?;
+    let aabb = shape.compute_aabb(&pose(&local));
+    Ok((to_v3(aabb.mins), to_v3(aabb.maxs)))
+}
+
+/// A point-in-solid test for the union of `pieces` (body frame).
+pub fn pieces_containment(pieces: &[Piece]) -> Result<impl Fn(&Point3<f64>) -> bool> {
+    let shapes: Vec<(SharedShape, Pose)> = pieces
+        .iter()
+        .enumerate()
+        .map(|(k, piece)| piece_shape(piece, "", k).map(|(s, l)| (s, pose(&l))))
+        .collect::<Result<_>>()?;
+    Ok(move |p: &Point3<f64>| shapes.iter().any(|(s, m)| s.contains_point(m, v(&p.coords))))
 }
 
 fn check_len(what: &str, x: &[f64], n: usize) -> Result<()> {

@@ -1,7 +1,8 @@
 //! From user-facing arguments (task name, object, trajectory, data dir...) to a ready task.
 
 use super::imitation::{ActionMode, ImitationTask, Mode, TaskConfig};
-use super::params::{RewardParams, TaskParams};
+use super::kind::{TaskKind, TaskOptions};
+use super::params::RewardParams;
 use crate::builtin;
 use crate::error::{Result, VividexError};
 use crate::model::objects::{self, ObjectSpec};
@@ -15,8 +16,10 @@ use std::sync::Arc;
 /// Everything needed to build a task instance (mirrors the Python `gym.make` arguments).
 #[derive(Clone, Debug)]
 pub struct EnvSpec {
-    /// `"relocate"` (pour and place inside reuse the same machinery).
+    /// `"relocate"`, `"pour"` or `"place_inside"` ([`super::kind::TASK_NAMES`]).
     pub task: String,
+    /// Options of the task (pour: particle count and radius).
+    pub task_options: TaskOptions,
     /// Object id or short name; `None` takes the trajectory's object (or the built-in default).
     pub object: Option<String>,
     /// Path to an npz, or a sequence name inside `<data_dir>/trajectories/ycb`.
@@ -37,6 +40,7 @@ impl Default for EnvSpec {
     fn default() -> Self {
         Self {
             task: "relocate".into(),
+            task_options: TaskOptions::default(),
             object: None,
             trajectory: None,
             data_dir: None,
@@ -113,9 +117,7 @@ pub fn default_sequence(object_id: &str) -> Option<&'static str> {
 
 /// Builds the shared assets of a spec.
 pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
-    if spec.task != "relocate" {
-        return Err(VividexError::unknown("task", &spec.task, &["relocate"]));
-    }
+    let kind = TaskKind::parse(&spec.task, &spec.task_options)?;
     let robot = Arc::new(load_robot(spec.data_dir.as_deref(), spec.gym_adroit_xml.as_deref())?);
     let data = spec.data_dir.as_deref();
     let root = RootFrame::of(&robot);
@@ -129,7 +131,10 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
             Some(seq) => Some(Trajectory::load(&resolve_trajectory(spec, seq)?)?),
             None => None,
         },
-        (None, None, Some(_)) => Some(Trajectory::load(&resolve_trajectory(spec, default_sequence("006_mustard_bottle").unwrap())?)?),
+        (None, None, Some(_)) => {
+            let seq = kind.default_sequence().or_else(|| default_sequence(kind.default_object())).unwrap();
+            Some(Trajectory::load(&resolve_trajectory(spec, seq)?)?)
+        }
         _ => None,
     };
     let (object, reference) = match trajectory {
@@ -142,7 +147,7 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
             (object, Reference::from_trajectory(&t, Some(&root)))
         }
         None => {
-            let id = object_id.unwrap_or_else(|| "006_mustard_bottle".into());
+            let id = object_id.unwrap_or_else(|| kind.default_object().into());
             let object = match data {
                 Some(d) => objects::load_from_data(d, &id)?,
                 None => objects::builtin(&id)?,
@@ -152,7 +157,8 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
         }
     };
     let config = TaskConfig {
-        params: TaskParams::relocate(),
+        params: kind.params(),
+        task: kind,
         reward: spec.reward.clone(),
         mode: spec.mode,
         stage: spec.stage,

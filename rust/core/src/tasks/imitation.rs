@@ -5,6 +5,7 @@
 //! [`ImitationTask::evaluate`] (errors, contacts, success) -> [`compute_reward`] (reads only the
 //! evaluation) -> [`ImitationTask::observation`].
 
+use super::kind::{TaskKind, TaskScene};
 use super::params::{RewardParams, TaskParams, DEFAULT_RESIDUAL_FINGER_SCALE, DEFAULT_RESIDUAL_SCALE, SQUEEZE_JOINTS};
 use crate::error::{Result, VividexError};
 use crate::math::rot_z;
@@ -70,6 +71,8 @@ pub enum Stage {
 /// Configuration of a task instance.
 #[derive(Clone, Debug)]
 pub struct TaskConfig {
+    /// Relocate, pour or place inside (scene additions, success, extra observation).
+    pub task: TaskKind,
     pub params: TaskParams,
     pub reward: RewardParams,
     pub mode: Mode,
@@ -113,6 +116,8 @@ pub struct Evaluation {
     pub lifted: bool,
     pub ref_lifted: bool,
     pub goal_distance: f64,
+    /// Task success in [0, 1] now ([`TaskScene::success`]).
+    pub success: f64,
 }
 
 /// Episode metrics (spec section 7), over the manipulation frames of the episode.
@@ -129,6 +134,9 @@ pub struct EpisodeMetrics {
     pub max_lift: f64,
     pub pregrasp_error: f64,
     pub pregrasp_success: bool,
+    /// Task success at the last step (relocate: SR10; pour: particle fraction; place inside:
+    /// volume fraction).
+    pub success: f64,
 }
 
 /// Result of one step.
@@ -201,6 +209,8 @@ pub struct ImitationTask {
     pub scene: Scene,
     pub reference: Arc<Reference>,
     pub episode: EpisodeReference,
+    /// The task's containers and particles.
+    pub task_scene: TaskScene,
     root: RootFrame,
     hand: HandIndex,
     initial: Snapshot,
@@ -235,13 +245,15 @@ impl ImitationTask {
         }
         let hand = hand_index(&robot)?;
         let root = RootFrame::of(&robot);
-        let scene = Scene::new(robot, Some(object), config.sim.clone())?;
+        let mut scene = Scene::new(robot, Some(object), config.sim.clone())?;
+        let task_scene = TaskScene::build(&config.task, &mut scene)?;
         let initial = scene.snapshot();
         let mut task = ImitationTask {
             episode: augment(&reference, Some(&root), &Isometry3::identity(), Vector3::new(0.0, 0.0, 0.2), &config.params.tail),
             config,
             scene,
             reference,
+            task_scene,
             root,
             hand,
             initial,
@@ -260,7 +272,7 @@ impl ImitationTask {
 
     /// Size of [`Self::observation`].
     pub fn observation_size(&self) -> usize {
-        observation_size(self.scene.robot.dof(), self.hand.points.len())
+        observation_size(self.scene.robot.dof(), self.hand.points.len()) + self.task_scene.observation_size()
     }
 
     /// Starts an episode. `seed` re-seeds the episode generator (as gymnasium's `reset(seed=...)`).
@@ -277,10 +289,17 @@ impl ImitationTask {
             self.rng.gen_range(p.goal_y.0..=p.goal_y.1),
             self.rng.gen_range(p.goal_z.0..=p.goal_z.1),
         );
+        // Drawn only by tasks with an x jitter (pour, place inside), after the others, so that
+        // relocate's streams are unchanged.
+        let x_u: f64 = if p.x_jitter != (0.0, 0.0) { self.rng.gen_range(-1.0..=1.0) } else { 0.0 };
         let stage = self.config.stage;
+        let mid_half = |(lo, hi): (f64, f64)| (0.5 * (lo + hi), 0.5 * (hi - lo));
         let yaw = if stage >= 1 { yaw_u * p.yaw_range } else { 0.0 };
-        let y = if stage >= 2 { y_u * p.y_range } else { 0.0 };
-        let motion = Isometry3::from_parts(Translation3::new(p.init_x, y, 0.0), rot_z(yaw));
+        let (y_mid, y_half) = mid_half(p.y_range);
+        let y = if stage >= p.y_from_stage { y_mid + y_u * y_half } else { 0.0 };
+        let (x_mid, x_half) = mid_half(p.x_jitter);
+        let x = if stage >= 1 { p.init_x + (x_mid + x_u * x_half) } else { p.init_x };
+        let motion = Isometry3::from_parts(Translation3::new(x, y, 0.0), rot_z(yaw));
         self.episode = augment(&self.reference, Some(&self.root), &motion, goal, &p.tail);
 
         self.scene.restore(&self.initial);
@@ -290,6 +309,7 @@ impl ImitationTask {
         self.scene.set_ctrl(&ctrl).expect("ctrl of the robot's size");
         let init = self.episode.object_init();
         self.scene.set_object_pose(&init);
+        self.task_scene.reset(&mut self.scene, &init);
         let goal = self.episode.goal;
         self.scene.set_marker(&goal);
         self.state = EpisodeState {
@@ -521,6 +541,7 @@ impl ImitationTask {
             }
         }
         e.lifted = com.z >= self.state.object_com_z0 + self.config.reward.lift_threshold && !e.object_table_contact;
+        e.success = self.task_scene.success(&self.scene, e.goal_distance, &self.config.params);
         e
     }
 
@@ -542,6 +563,7 @@ impl ImitationTask {
             max_lift: self.state.max_lift,
             pregrasp_error: self.state.pregrasp_error,
             pregrasp_success: self.state.pregrasp_success,
+            success: self.last_eval.success,
         }
     }
 
@@ -615,6 +637,7 @@ impl ImitationTask {
         for f in [1.0, 4.0, 6.0, 8.0] {
             o.push((f * phase).cos());
         }
+        self.task_scene.observe(scene, &mut o);
         o.into_iter().map(|x| x as f32).collect()
     }
 

@@ -1,7 +1,12 @@
-//! Tasks: the trajectory-guided imitation task and its per-task constants.
+//! Tasks: the trajectory-guided imitation task, its per-task constants and the task-specific
+//! scenes of pour and place inside.
 
 pub mod builder;
 pub mod imitation;
+pub mod kind;
 pub mod params;
+pub mod place_inside;
+pub mod pour;
 
 pub use imitation::{ActionMode, ImitationTask, Mode, TaskConfig};
+pub use kind::{TaskKind, TaskOptions};

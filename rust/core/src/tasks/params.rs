@@ -73,12 +73,17 @@ impl Default for RewardParams {
 pub struct TaskParams {
     /// Episode length (control steps). [MJ] manipulation_steps: relocate 60, place 80, pour 100.
     pub horizon: usize,
-    /// Object start x (m). [MJ] relocate -0.0625.
+    /// Object start x (m). [MJ] relocate -0.0625, pour and place 0.22.
     pub init_x: f64,
-    /// Stage 1 yaw range (rad). [MJ] relocate +-pi/12.
+    /// From stage 1 on, x offset U(lo, hi) added to `init_x` (m). [MJ] relocate none, pour
+    /// (-0.06, 0.04), place (-0.05, 0.05).
+    pub x_jitter: (f64, f64),
+    /// Stage 1 yaw range (rad). [MJ] relocate +-pi/12, pour and place none.
     pub yaw_range: f64,
-    /// Stage 2 y offset range (m). [MJ] relocate +-0.0375.
-    pub y_range: f64,
+    /// Object start y U(lo, hi) from stage `y_from_stage` on (m). [MJ] relocate (-0.0375, 0.0375)
+    /// from stage 2, pour and place (0, 0.1) from stage 1.
+    pub y_range: (f64, f64),
+    pub y_from_stage: u8,
     /// Goal ranges (m). [MJ] relocate x U(-0.3, 0.1), y U(-0.15, 0.15), z U(0.15, 0.25).
     pub goal_x: (f64, f64),
     pub goal_y: (f64, f64),
@@ -99,8 +104,10 @@ impl TaskParams {
         Self {
             horizon: 60,
             init_x: -0.0625,
+            x_jitter: (0.0, 0.0),
             yaw_range: std::f64::consts::PI / 12.0,
-            y_range: 0.0375,
+            y_range: (-0.0375, 0.0375),
+            y_from_stage: 2,
             goal_x: (-0.3, 0.1),
             goal_y: (-0.15, 0.15),
             goal_z: (0.15, 0.25),
@@ -113,6 +120,56 @@ impl TaskParams {
             success_radii: [0.10, 0.05, 0.03],
             eval_object_radius: 0.01,
             eval_hand_radius: 0.05,
+        }
+    }
+
+    /// Pour ([MJ] `control.py` action "pour", `reference.py`; spec sections 1, 2): the mug starts
+    /// at x = 0.22 (+U(-0.06, 0.04) and y U(0, 0.1) from stage 1), the goal is fixed at
+    /// (-0.025, -0.1) at the keyframe height (truncation at 12 cm lift); the tail tilts the mug
+    /// about world y to -2 pi / 3 over the container. 100 steps.
+    pub fn pour() -> Self {
+        Self {
+            horizon: 100,
+            init_x: 0.22,
+            x_jitter: (-0.06, 0.04),
+            yaw_range: 0.0,
+            y_range: (0.0, 0.1),
+            y_from_stage: 1,
+            goal_x: (-0.025, -0.025),
+            goal_y: (-0.1, -0.1),
+            goal_z: (0.12, 0.12),
+            tail: TailParams {
+                mode: TailMode::Pour { angle: -2.0 * std::f64::consts::PI / 3.0 },
+                lift_truncation: 0.12,
+                waypoint_spacing: 0.02,
+                goal_z_from_keyframe: true,
+            },
+            ..Self::relocate()
+        }
+    }
+
+    /// Place inside ([MJ] `control.py` action "place", `reference.py`; spec sections 1, 2): the
+    /// banana starts at x = 0.22 (+U(-0.05, 0.05) and y U(0, 0.1) from stage 1), the goal is
+    /// (0, -0.02) at the keyframe height (truncation at 24 cm lift); the tail turns the banana
+    /// about world x to -pi / 2, then descends 8 x 2 cm into the mug. 80 steps.
+    pub fn place_inside() -> Self {
+        Self {
+            horizon: 80,
+            init_x: 0.22,
+            x_jitter: (-0.05, 0.05),
+            yaw_range: 0.0,
+            y_range: (0.0, 0.1),
+            y_from_stage: 1,
+            goal_x: (0.0, 0.0),
+            goal_y: (-0.02, -0.02),
+            goal_z: (0.12, 0.12),
+            tail: TailParams {
+                mode: TailMode::Place { angle: -std::f64::consts::FRAC_PI_2, descent_steps: 8, descent: 0.02 },
+                lift_truncation: 0.24,
+                waypoint_spacing: 0.02,
+                goal_z_from_keyframe: true,
+            },
+            ..Self::relocate()
         }
     }
 }
