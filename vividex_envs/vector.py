@@ -28,11 +28,18 @@ def make_batch(num_envs: int, seed: int = 0, num_threads: int = 0, **kwargs) -> 
         kwargs.pop("mode", "train"), kwargs.pop("stage", None), kwargs.pop("action_mode", "absolute"),
         kwargs.pop("residual_scale", None), kwargs.pop("reward", None), kwargs.pop("sim", None),
         kwargs.pop("residual_finger_scale", None), kwargs.pop("grasp_squeeze", 0.0),
+        task=kwargs.pop("task", "relocate"), task_options=_task_options(kwargs),
     )
     kwargs.pop("render_mode", None)
     if kwargs:
         raise TypeError(f"unexpected arguments: {sorted(kwargs)}")
     return _vividex.BatchEnv(num_envs, **kw, seed=seed, num_threads=num_threads)
+
+
+def _task_options(kwargs: dict[str, Any]) -> dict[str, Any] | None:
+    """Pops the task options (pour: ``particle_count``, ``particle_radius``) from ``kwargs``."""
+    opts = {k: kwargs.pop(k) for k in ("particle_count", "particle_radius") if k in kwargs}
+    return opts or None
 
 
 class RelocateVectorEnv(VectorEnv):
@@ -44,10 +51,12 @@ class RelocateVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    #: The Rust task (subclasses: ``"pour"``, ``"place_inside"``).
+    TASK = "relocate"
 
     def __init__(self, num_envs: int = 1, num_threads: int = 0, **kwargs) -> None:
         self._kwargs = dict(kwargs)
-        self._batch = make_batch(num_envs, seed=0, num_threads=num_threads, **kwargs)
+        self._batch = make_batch(num_envs, seed=0, num_threads=num_threads, task=self.TASK, **kwargs)
         self.num_envs = num_envs
         self.single_action_space = spaces.Box(-1.0, 1.0, (self._batch.action_size,), np.float32)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, (self._batch.observation_size,), np.float32)
@@ -74,6 +83,7 @@ class RelocateVectorEnv(VectorEnv):
         if done.any():
             infos["final_obs"] = np.where(done[:, None], final_obs, np.nan).astype(np.float32)
             infos["episode_metrics"] = {k: infos[k] for k in _METRIC_KEYS}
+            infos["episode_metrics"]["success"] = np.where(done, infos["success"], np.nan)
         for k in _METRIC_KEYS:
             infos.pop(k, None)
         return obs, rew, term, trunc, infos
@@ -131,8 +141,10 @@ def make_sb3_vec_env(num_envs: int, seed: int = 0, num_threads: int = 0, **kwarg
                 info["terminal_observation"] = final_obs[i]
                 info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
                 metrics = {k: float(infos[k][i]) for k in _METRIC_KEYS}
+                metrics["success"] = float(infos["success"][i])
                 info["episode_metrics"] = metrics
-                info["is_success"] = bool(metrics["SR10"] > 0.5)
+                # Relocate: SR10; pour / place inside: half the particles / the volume inside.
+                info["is_success"] = bool(metrics["success"] >= 0.5)
                 info["episode"] = {"r": float(self._ep_return[i]), "l": int(self._ep_len[i])}
                 self._ep_return[i] = 0
                 self._ep_len[i] = 0

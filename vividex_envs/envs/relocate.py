@@ -55,6 +55,8 @@ def env_kwargs(
     sim: dict[str, Any] | None,
     residual_finger_scale: float | None = None,
     grasp_squeeze: float = 0.0,
+    task: str = "relocate",
+    task_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Keyword arguments of the Rust task, with paths resolved and defaults applied."""
     if mode not in ("train", "test"):
@@ -70,7 +72,7 @@ def env_kwargs(
             "no Adroit hand model: install gymnasium-robotics or pass data_dir / set VIVIDEX_DATA"
         )
     return dict(
-        task="relocate",
+        task=task,
         object=object,
         trajectory=None if trajectory is None else os.fspath(trajectory),
         data_dir=None if data is None else str(data),
@@ -83,6 +85,7 @@ def env_kwargs(
         grasp_squeeze=float(grasp_squeeze),
         reward=reward,
         sim=sim,
+        task_options=task_options,
     )
 
 
@@ -202,6 +205,8 @@ class RelocateEnv(gym.Env):
     """
 
     metadata = {"render_modes": [], "render_fps": 40}
+    #: The Rust task this env runs (subclasses: ``"pour"``, ``"place_inside"``).
+    TASK = "relocate"
 
     def __init__(
         self,
@@ -222,7 +227,8 @@ class RelocateEnv(gym.Env):
             raise ValueError(f"render_mode {render_mode!r} is not supported yet; use None")
         self.render_mode = render_mode
         self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,
-                                  residual_finger_scale, grasp_squeeze)
+                                  residual_finger_scale, grasp_squeeze, task=self.TASK,
+                                  task_options=getattr(self, "_task_options", None))
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0)
         n_act, n_obs = self._task.action_size, self._task.observation_size
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), np.float32)

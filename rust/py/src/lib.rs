@@ -19,7 +19,7 @@ use vividex_core::reference::Trajectory;
 use vividex_core::sim::{Scene, SimConfig, Snapshot};
 use vividex_core::tasks::builder::{build_assets, load_robot, Assets, EnvSpec};
 use vividex_core::tasks::imitation::{Evaluation, ImitationTask, RewardTerms, StepResult};
-use vividex_core::tasks::{ActionMode, Mode};
+use vividex_core::tasks::{ActionMode, Mode, TaskOptions};
 use vividex_core::VividexError;
 
 create_exception!(_vividex, VividexDataError, PyValueError, "A data file (MJCF, mesh, trajectory) is malformed.");
@@ -64,6 +64,7 @@ fn make_spec(
     grasp_squeeze: f64,
     reward: Option<&Bound<'_, PyDict>>,
     sim: Option<&Bound<'_, PyDict>>,
+    task_options: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<EnvSpec> {
     let mode = match mode {
         "train" => Mode::Train,
@@ -115,7 +116,24 @@ fn make_spec(
     if let Some(s) = sim {
         spec.sim = sim_config(s)?;
     }
+    if let Some(o) = task_options {
+        spec.task_options = task_options_of(o)?;
+    }
     Ok(spec)
+}
+
+/// Task options (pour: `particle_count`, `particle_radius`); `None` values mean the default.
+fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
+    let mut o = TaskOptions::default();
+    for (k, v) in d.iter() {
+        let key: String = k.extract()?;
+        match key.as_str() {
+            "particle_count" => o.particle_count = v.extract()?,
+            "particle_radius" => o.particle_radius = v.extract()?,
+            other => return Err(to_py(VividexError::unknown("task option", other, &["particle_count", "particle_radius"]))),
+        }
+    }
+    Ok(o)
 }
 
 fn sim_config(s: &Bound<'_, PyDict>) -> PyResult<SimConfig> {
@@ -170,6 +188,7 @@ fn eval_dict<'py>(py: Python<'py>, e: &Evaluation) -> PyResult<Bound<'py, PyDict
     d.set_item("orientation_error", e.orientation_error)?;
     d.set_item("hand_error", e.hand_error)?;
     d.set_item("goal_distance", e.goal_distance)?;
+    d.set_item("success", e.success)?;
     Ok(d)
 }
 
@@ -187,6 +206,7 @@ fn metrics_dict<'py>(py: Python<'py>, task: &ImitationTask) -> PyResult<Bound<'p
     d.set_item("max_lift", m.max_lift)?;
     d.set_item("pregrasp_error", m.pregrasp_error)?;
     d.set_item("pregrasp_success", m.pregrasp_success)?;
+    d.set_item("success", m.success)?;
     Ok(d)
 }
 
@@ -207,7 +227,7 @@ struct TaskEnv {
 #[pymethods]
 impl TaskEnv {
     #[new]
-    #[pyo3(signature = (task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0))]
+    #[pyo3(signature = (task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, task_options=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         task: &str,
@@ -224,9 +244,10 @@ impl TaskEnv {
         reward: Option<&Bound<'_, PyDict>>,
         sim: Option<&Bound<'_, PyDict>>,
         seed: u64,
+        task_options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         guard(|| {
-            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim)?;
+            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim, task_options)?;
             let assets = Arc::new(build_assets(&spec).map_err(to_py)?);
             let task = assets.instantiate(seed).map_err(to_py)?;
             Ok(TaskEnv { assets, task })
@@ -249,6 +270,12 @@ impl TaskEnv {
     #[getter]
     fn horizon(&self) -> usize {
         self.task.config.params.horizon
+    }
+
+    /// Task name (`relocate`, `pour`, `place_inside`).
+    #[getter]
+    fn task_name(&self) -> &'static str {
+        self.task.config.task.name()
     }
 
     /// Control step (s).
@@ -375,7 +402,7 @@ struct BatchEnv {
 #[pymethods]
 impl BatchEnv {
     #[new]
-    #[pyo3(signature = (num_envs, task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, num_threads=0))]
+    #[pyo3(signature = (num_envs, task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, num_threads=0, task_options=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
@@ -394,12 +421,13 @@ impl BatchEnv {
         sim: Option<&Bound<'_, PyDict>>,
         seed: u64,
         num_threads: usize,
+        task_options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         guard(|| {
             if num_envs == 0 {
                 return Err(PyValueError::new_err("num_envs must be >= 1"));
             }
-            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim)?;
+            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim, task_options)?;
             let assets = build_assets(&spec).map_err(to_py)?;
             let tasks = (0..num_envs)
                 .map(|i| assets.instantiate(seed + i as u64))
@@ -522,6 +550,7 @@ impl BatchEnv {
             let mut stage = vec![0u8; n];
             let mut lifted = vec![false; n];
             let mut pre_ok = vec![false; n];
+            let mut success = vec![0.0; n];
             let mut mcols: Vec<Vec<f64>> = vec![vec![f64::NAN; n]; 8];
             for (i, o) in out.into_iter().enumerate() {
                 let (ob, r, te, tr, f, e, m) = o.map_err(to_py)?;
@@ -535,6 +564,7 @@ impl BatchEnv {
                 stage[i] = e.stage;
                 lifted[i] = e.lifted;
                 pre_ok[i] = e.pregrasp_success;
+                success[i] = e.success;
                 if let Some(m) = m {
                     for k in 0..8 {
                         mcols[k][i] = m[k];
@@ -547,6 +577,7 @@ impl BatchEnv {
             infos.set_item("stage", PyArray1::from_vec(py, stage))?;
             infos.set_item("lifted", PyArray1::from_vec(py, lifted))?;
             infos.set_item("pregrasp_success", PyArray1::from_vec(py, pre_ok))?;
+            infos.set_item("success", PyArray1::from_vec(py, success))?;
             for (k, name) in ["SR10", "SR5", "SR3", "E_o", "E_h", "SR_o", "SR_h", "max_lift"].iter().enumerate() {
                 infos.set_item(*name, PyArray1::from_vec(py, mcols[k].clone()))?;
             }

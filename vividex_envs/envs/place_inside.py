@@ -1,0 +1,93 @@
+"""ViViDex-PlaceInside-v0: put a banana into a large mug with the Adroit hand."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+from vividex_envs.envs.pour import POUR_OBSERVATION_LAYOUT, _ContainerTaskEnv
+from vividex_envs.vector import RelocateVectorEnv
+
+#: The 358-D state observation: relocate's 346 dims, then the mug container's state (12).
+PLACE_INSIDE_OBSERVATION_LAYOUT = POUR_OBSERVATION_LAYOUT
+
+
+class PlaceInsideEnv(_ContainerTaskEnv):
+    """Place the 011_banana inside a large mug with the 30-DoF Adroit hand, imitating a human
+    video (ViViDex, Chen et al., ICRA 2025, Table III "place inside").
+
+    ## Description
+    The banana lies on the table; the container is the upstream `big_mug`: a ring of 12 wall
+    boxes (inner cylinder radius 8.1 cm, height 14.4 cm) on a base plate, free, 6.5 kg, centred
+    near (0, 0). The reference (upstream: `ycb-011_banana-20200820-subject-03-20200820_141935`;
+    without data a built-in scripted reach-grasp-lift of the stand-in banana) is cut where the
+    banana rose 24 cm; its tail goes to the goal (0, -0.02) at that height in 2 cm steps while
+    turning the banana about world x linearly to -90 deg, then descends 8 x 2 cm into the mug.
+    The trajectory-guided reward, stages and termination are relocate's (`RelocateEnv`).
+
+    ## Action Space
+    `Box(-1, 1, (30,), float32)`: as `ViViDex-Relocate-v0`.
+
+    ## Observation Space
+    `Box(-inf, inf, (358,), float32)` (upstream size 358):
+
+    | Slice | Size | Observation |
+    |-------|------|-------------|
+    | 0:346 | 346 | as `ViViDex-Relocate-v0` (the banana is the object) |
+    | 346:352 | 6 | mug position and rotation vector relative to its start |
+    | 352:358 | 6 | mug linear and angular velocity |
+
+    ## Rewards
+    As `ViViDex-Relocate-v0` (info keys `reward_*`), against the placing reference.
+
+    ## Starting State
+    Hand at qpos = 0; banana at x = 0.22, y = 0 (stage 0); mug upright on the table.
+
+    ## Randomizations (per reset, seeded)
+    From stage 1: banana x = 0.22 + U(-0.05, 0.05), y = U(0, 0.1), no rotation (upstream).
+
+    ## Success Conditions
+    `info["success"]`, every step: the fraction of the banana's volume inside the mug's inner
+    cylinder (radius 8.1 cm, height 14.4 cm, in the mug's frame), computed in Rust from ~1500
+    points on a 4 mm grid inside the banana's collision pieces. The value at the last step is
+    `info["episode_metrics"]["success"]`.
+
+    ## Episode End
+    As relocate (train mode: early termination); truncated after 80 steps.
+
+    ## Arguments
+    Those of `ViViDex-Relocate-v0` (`object` defaults to `011_banana`; `trajectory` to the
+    upstream place sequence when `data_dir` is set).
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    TASK = "place_inside"
+
+    def __init__(
+        self,
+        object: str | None = None,
+        trajectory: str | os.PathLike | None = None,
+        data_dir: str | os.PathLike | None = None,
+        mode: str = "train",
+        stage: int | None = None,
+        action_mode: str = "absolute",
+        residual_scale: float | None = None,
+        residual_finger_scale: float | None = None,
+        grasp_squeeze: float = 0.0,
+        reward: dict[str, Any] | None = None,
+        sim: dict[str, Any] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        self._init_common(
+            None, object=object, trajectory=trajectory, data_dir=data_dir, mode=mode, stage=stage,
+            action_mode=action_mode, residual_scale=residual_scale, residual_finger_scale=residual_finger_scale,
+            grasp_squeeze=grasp_squeeze, reward=reward, sim=sim, render_mode=render_mode,
+        )
+
+
+class PlaceInsideVectorEnv(RelocateVectorEnv):
+    """``gym.make_vec("ViViDex-PlaceInside-v0", num_envs=N)``: N place-inside envs batched in Rust."""
+
+    TASK = "place_inside"
