@@ -79,6 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--trajectory", default=None,
                    help="sequence name in DATA/trajectories/ycb, or an npz path (default: the object's first sequence)")
     t.add_argument("--object", default=None, help="YCB object id or short name (default: from the trajectory)")
+    t.add_argument("--env", default=None, choices=("ViViDex-Relocate-v0", "ViViDex-Pour-v0", "ViViDex-PlaceInside-v0"),
+                   help="environment id (default: ViViDex-Relocate-v0; on --resume the run's)")
     t.add_argument("--steps", type=_positive_int, required=True, help="total env steps (over resumes)")
     t.add_argument("--out", required=True, help="run directory")
     t.add_argument("--seed", type=int, default=0)
@@ -127,7 +129,7 @@ def _cmd_train(a: argparse.Namespace) -> int:
         object=a.object, resume=a.resume, eval_every=a.eval_every, eval_episodes=a.eval_episodes,
         progress=not a.no_progress, extra_env_kwargs=a.env_kwargs, checkpoint_every=a.checkpoint_every,
         curriculum_every=a.curriculum_every, curriculum_episodes=a.curriculum_episodes,
-        overwrite=a.overwrite, verbose=not a.quiet,
+        overwrite=a.overwrite, verbose=not a.quiet, env_id=a.env,
     )
     return 130 if summary.get("interrupted") else 0
 

@@ -49,7 +49,7 @@ __all__ = [
 #: Metrics of the results table, in order.
 METRIC_KEYS = ("SR10", "SR5", "SR3", "E_o", "E_h", "SR_o", "SR_h")
 #: Further per-episode values kept in the rows.
-_EXTRA_KEYS = ("max_lift", "final_goal_distance", "pregrasp_success", "pregrasp_error")
+_EXTRA_KEYS = ("success", "max_lift", "final_goal_distance", "pregrasp_success", "pregrasp_error")
 #: Env kwargs that are never taken from stored metadata (they are evaluation arguments).
 _NOT_STORED = ("data_dir", "mode", "stage", "render_mode")
 

@@ -49,6 +49,8 @@ __all__ = ["train", "initial_action_mean", "make_model", "EVAL_COLUMNS"]
 #: Columns of eval.csv.
 EVAL_COLUMNS = ("step", *METRIC_KEYS, "return", "stage", "pregrasp_success", "max_lift", "wall_s")
 #: Env kwargs a user may set through ``extra_env_kwargs`` (data_dir / mode / stage are train's own).
+#: The env ids train() accepts and the Rust task of each (the SB3 VecEnv is built from the task).
+ENV_TASKS = {"ViViDex-Relocate-v0": "relocate", "ViViDex-Pour-v0": "pour", "ViViDex-PlaceInside-v0": "place_inside"}
 _ENV_KEYS = ("object", "trajectory", "action_mode", "residual_scale", "residual_finger_scale", "reward", "sim")
 #: Seed base of the curriculum's stochastic episodes (apart from the evaluation seeds).
 _CURRICULUM_SEED = 1_000_000
@@ -172,6 +174,7 @@ class _RunState:
 
 
 def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | None, eval_every: int,
+               env_id: str = "ViViDex-Relocate-v0",
                eval_episodes: int, eval_seed: int, curriculum: dict[str, Any], checkpoint_every: int,
                verbose: bool):
     """The callbacks of a run, in the order they act on the same step: eval, curriculum, checkpoint."""
@@ -263,7 +266,7 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
             if eval_episodes <= 0:
                 return
             if self._env is None:
-                self._env = gym.make("ViViDex-Relocate-v0", **env_kwargs, data_dir=data_dir, mode="test", stage=2)
+                self._env = gym.make(env_id, **env_kwargs, data_dir=data_dir, mode="test", stage=2)
             t0 = time.perf_counter()
             rows = run_episodes(self._env, self.model, [eval_seed + k for k in range(eval_episodes)], deterministic=True)
             m = summarize(rows)
@@ -319,7 +322,7 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
             if state.stage >= 2:
                 return
             if self._env is None:
-                self._env = gym.make("ViViDex-Relocate-v0", **env_kwargs, data_dir=data_dir, mode="train",
+                self._env = gym.make(env_id, **env_kwargs, data_dir=data_dir, mode="train",
                                      stage=state.stage)
             self._env.unwrapped.set_stage(state.stage)
             n = curriculum["episodes"]
@@ -444,6 +447,7 @@ def train(
     overwrite: bool = False,
     device: str = "cpu",
     verbose: bool = True,
+    env_id: str | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a PPO state policy; returns the run summary (also in summary.json).
 
@@ -471,6 +475,8 @@ def train(
         overwrite: allow starting a fresh run in a directory that already holds one.
         device: torch device (``"cpu"``).
         verbose: print evaluation / curriculum / checkpoint lines.
+        env_id: ``ViViDex-Relocate-v0`` (default), ``ViViDex-Pour-v0`` or ``ViViDex-PlaceInside-v0``;
+            on resume the run's (stored in config.json; a different one is an error).
 
     Raises:
         FileExistsError: ``out_dir`` holds a run and neither resume nor overwrite was given.
@@ -479,6 +485,8 @@ def train(
     from vividex_envs.paths import resolve_data_dir
 
     out = Path(out_dir).expanduser()
+    if env_id is not None and env_id not in ENV_TASKS:
+        raise ValueError(f"env_id must be one of {sorted(ENV_TASKS)}, got {env_id!r}")
     total_steps = int(total_steps)
     if total_steps <= 0:
         raise ValueError(f"total_steps must be positive, got {total_steps}")
@@ -503,6 +511,10 @@ def train(
         if isinstance(preset, str) and preset != p.name:
             raise ValueError(f"resume: the run was trained with preset {p.name!r}, not {preset!r}")
         env_kw = dict(config["env_kwargs"])
+        stored_env = config.get("env_id", "ViViDex-Relocate-v0")
+        if env_id is not None and env_id != stored_env:
+            raise ValueError(f"resume: the run trained {stored_env!r}, not {env_id!r}")
+        env_id = stored_env
         for key, given in (("trajectory", _normalise_trajectory(trajectory)), ("object", object)):
             if given is not None and given != env_kw.get(key):
                 raise ValueError(f"resume: the run used {key} {env_kw.get(key)!r}, not {given!r}")
@@ -530,6 +542,7 @@ def train(
         data = resolve_data_dir(data_dir)
         stage = 0
         config = {}
+        env_id = env_id or "ViViDex-Relocate-v0"
     # Periods: the argument, else (on resume) the run's stored value, else the preset's.
     cur = config.get("curriculum", {})
     eval_every = int(_first(eval_every, config.get("eval_every"), p.eval_every))
@@ -553,19 +566,21 @@ def train(
     torch.set_num_threads(max(1, int(p.torch_threads)))  # see Preset.torch_threads
     try:
         return _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_steps, out, last,
-                      eval_every, eval_episodes, eval_seed, checkpoint_every, curriculum, progress, device, verbose)
+                      eval_every, eval_episodes, eval_seed, checkpoint_every, curriculum, progress, device, verbose,
+                      env_id)
     finally:
         torch.set_num_threads(torch_threads_before)
 
 
 def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_steps, out, last,
-           eval_every, eval_episodes, eval_seed, checkpoint_every, curriculum, progress, device, verbose):
+           eval_every, eval_episodes, eval_seed, checkpoint_every, curriculum, progress, device, verbose,
+           env_id="ViViDex-Relocate-v0"):
     from vividex_envs.vector import make_sb3_vec_env
 
     data_s = None if data is None else str(data)
     # Build the env first: a bad trajectory / object / data dir fails here, before anything is written.
     venv = make_sb3_vec_env(p.n_envs, seed=seed, num_threads=p.num_threads, data_dir=data, mode="train",
-                            stage=stage, **env_kw)
+                            stage=stage, task=ENV_TASKS[env_id], **env_kw)
     out.mkdir(parents=True, exist_ok=True)
     tb = str(out / "tb")
     if resuming:
@@ -589,6 +604,7 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
         start = 0
         config = {
             "preset": p.to_dict(),
+            "env_id": env_id,
             "env_kwargs": env_kw,
             "data_dir": data_s,
             "seed": seed,
@@ -605,12 +621,12 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
         }
     config_path.write_text(json.dumps(config, indent=2, default=str) + "\n")
 
-    meta = {"format": "vividex-policy/1", "env_kwargs": env_kw, "preset": p.name, "seed": seed, "data_dir": data_s}
+    meta = {"format": "vividex-policy/1", "env_id": env_id, "env_kwargs": env_kw, "preset": p.name, "seed": seed, "data_dir": data_s}
     state = _RunState(out, stage, meta)
     best_json = out / "best.json"
     if resuming and best_json.is_file():
         state.best = json.loads(best_json.read_text()).get("eval")
-    callbacks = _callbacks(state, env_kwargs=env_kw, data_dir=data_s, eval_every=eval_every,
+    callbacks = _callbacks(state, env_id=env_id, env_kwargs=env_kw, data_dir=data_s, eval_every=eval_every,
                            eval_episodes=eval_episodes, eval_seed=eval_seed, curriculum=curriculum,
                            checkpoint_every=checkpoint_every, verbose=verbose)
     remaining = total_steps - start
