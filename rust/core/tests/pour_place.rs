@@ -158,7 +158,10 @@ fn random_actions_stay_finite_short() {
 #[test]
 #[ignore]
 fn random_actions_stay_finite_1e5() {
-    random_run("pour", 100_000);
-    random_run("place_inside", 100_000);
+    std::thread::scope(|s| {
+        s.spawn(|| random_run("pour", 100_000));
+        s.spawn(|| random_run("place_inside", 100_000));
+    });
+    println!("10^5 random steps per task: all finite");
 }
 
