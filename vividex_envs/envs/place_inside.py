@@ -48,8 +48,8 @@ class PlaceInsideEnv(_ContainerTaskEnv):
 
     ## Success Conditions
     `info["success"]`, every step: the fraction of the banana's volume inside the mug's inner
-    cylinder (radius 8.1 cm, height 14.4 cm, in the mug's frame), computed in Rust from ~1500
-    points on a 4 mm grid inside the banana's collision pieces. The value at the last step is
+    cylinder (radius 8.1 cm, height 14.4 cm, in the mug's frame), computed in Rust from points on
+    a 4 mm grid (3861 for the YCB banana) inside the banana's collision pieces. The value at the last step is
     `info["episode_metrics"]["success"]`.
 
     ## Episode End

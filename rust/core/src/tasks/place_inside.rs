@@ -30,8 +30,8 @@ pub const MUG_XY: (f64, f64) = (0.01 - 0.0108, 0.0);
 /// and height (m). [MJ] spec section 2: r 0.081, h 0.144.
 pub const SUCCESS_RADIUS: f64 = 0.081;
 pub const SUCCESS_HEIGHT: f64 = 0.144;
-/// Spacing of the grid of points that samples the object's volume (m). Ours: 4 mm gives ~1500
-/// points for the banana (volume error < 2 %).
+/// Spacing of the grid of points that samples the object's volume (m). Ours: 4 mm gives 3861
+/// points for the YCB banana's collision pieces.
 pub const VOLUME_GRID: f64 = 0.004;
 
 /// The big mug's pieces (origin at the ring centre, bottom of the walls at z = 0).
