@@ -91,3 +91,26 @@ impl Hand {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_parse_and_unknown_names_list_the_known_ones() {
+        assert_eq!(Hand::parse("adroit").unwrap(), Hand::Adroit);
+        assert_eq!(Hand::parse("allegro").unwrap(), Hand::Allegro);
+        assert_eq!(Hand::parse("ur5_allegro").unwrap(), Hand::Allegro);
+        let e = Hand::parse("shadow").unwrap_err().to_string();
+        assert!(e.contains("shadow") && e.contains("allegro"), "{e}");
+        assert_eq!(Hand::Allegro.sim_config().timestep, 0.005);
+        assert_eq!(Hand::Adroit.sim_config().timestep, 0.0025);
+    }
+
+    #[test]
+    fn allegro_without_data_says_the_data_dir_is_needed() {
+        let e = Hand::Allegro.load_robot(None, None).unwrap_err();
+        assert!(matches!(e, VividexError::Io { .. }));
+        assert!(e.to_string().contains("data directory"), "{e}");
+    }
+}
