@@ -301,3 +301,36 @@ fn allegro_references_convert_to_arm_joints() {
         .to_string();
     assert!(err.contains("robot_qpos") && err.contains("22"), "{err}");
 }
+
+#[test]
+fn arm_scene_is_deterministic_and_restores_exactly() {
+    use std::sync::Arc;
+    use vividex_core::model::objects;
+    use vividex_core::sim::{Scene, SimConfig};
+    let Some(dir) = data_dir() else { return };
+    let robot = Arc::new(ur5_allegro::load(Some(&dir)).unwrap());
+    let run = |scene: &mut Scene| -> Vec<f64> {
+        let mut q = ur5_allegro::initial_qpos(&robot);
+        for k in 0..30 {
+            q[k % 22] += 0.01;
+            scene.set_ctrl(&scene.ctrl_for_qpos(&q)).unwrap();
+            scene.step();
+        }
+        let mut out = scene.qpos();
+        out.extend(scene.object_pose().unwrap().translation.vector.iter());
+        out
+    };
+    let make = || {
+        let mut spec = objects::load_from_data(&dir, "006_mustard_bottle").unwrap();
+        vividex_core::model::hand::Hand::Allegro.adapt_object(&mut spec);
+        let mut s = Scene::new(robot.clone(), Some(spec), SimConfig::sapien()).unwrap();
+        s.set_qpos(&ur5_allegro::initial_qpos(&robot)).unwrap();
+        s
+    };
+    let (mut a, mut b) = (make(), make());
+    let snap = a.snapshot();
+    let ra = run(&mut a);
+    assert_eq!(ra, run(&mut b), "two identical scenes diverge");
+    a.restore(&snap);
+    assert_eq!(ra, run(&mut a), "restore is not exact");
+}
