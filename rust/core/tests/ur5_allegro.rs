@@ -50,7 +50,7 @@ fn ur5_flange_at_zero_matches_the_published_geometry() {
     // pi). This URDF is a calibrated UR5: within 5 mm.
     let Some(dir) = data_dir() else { return };
     let robot = ur5_allegro::load(Some(&dir)).unwrap();
-    let fk = robot.forward_kinematics(&vec![0.0; 22]);
+    let fk = robot.forward_kinematics(&[0.0; 22]);
     let flange = robot.body_index("right_flange").unwrap();
     let p = fk[flange].translation.vector - robot.base.translation.vector;
     let nominal = [0.81725, 0.19145, -0.005491];
@@ -207,8 +207,8 @@ fn scene_holds_and_tracks_with_the_arm() {
     let drift = held.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(drift < 1e-3, "start pose drifts {drift} rad");
     let limits = robot.joint_limits();
-    for k in 0..6 {
-        q[k] += 0.2 * if k % 2 == 0 { 1.0 } else { -1.0 };
+    for (k, qk) in q.iter_mut().take(6).enumerate() {
+        *qk += 0.2 * if k % 2 == 0 { 1.0 } else { -1.0 };
     }
     for k in 6..22 {
         q[k] = limits[k].0 + 0.6 * (limits[k].1 - limits[k].0);

@@ -16,8 +16,11 @@ pub const DLS_LAMBDA: f64 = 0.05;
 /// Joint velocity clip of the arm (rad/s). Spec section 3 ([SP]).
 pub const MAX_JOINT_SPEED: f64 = std::f64::consts::PI;
 
+/// Kind, world axis and world anchor of one joint.
+type JointFrame = (JointKind, Vector3<f64>, Vector3<f64>);
+
 /// World axis and anchor of every joint at `q` (qpos order), and every body pose.
-fn joint_frames(robot: &Robot, q: &[f64]) -> (Vec<(JointKind, Vector3<f64>, Vector3<f64>)>, Vec<Isometry3<f64>>) {
+fn joint_frames(robot: &Robot, q: &[f64]) -> (Vec<JointFrame>, Vec<Isometry3<f64>>) {
     let mut poses: Vec<Isometry3<f64>> = Vec::with_capacity(robot.bodies.len());
     let mut frames = Vec::with_capacity(robot.dof());
     let mut qi = 0;
@@ -92,6 +95,7 @@ pub fn pose_error(from: &Isometry3<f64>, to: &Isometry3<f64>) -> Vector6<f64> {
 
 /// Arm joint targets after one control step of `dt` seconds following `twist`: DLS joint
 /// velocities of `joints`, clipped to `max_speed`, integrated from `q` and clipped into the limits.
+#[allow(clippy::too_many_arguments)]
 pub fn twist_to_targets(
     robot: &Robot,
     q: &[f64],

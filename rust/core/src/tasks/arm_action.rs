@@ -98,16 +98,17 @@ impl ArmHandAction {
                     ik::MAX_JOINT_SPEED,
                 );
                 t[..self.arm_dof].copy_from_slice(&arm);
-                for i in self.arm_dof..n {
-                    t[i] = finger_abs(i);
+                for (i, ti) in t.iter_mut().enumerate().skip(self.arm_dof) {
+                    *ti = finger_abs(i);
                 }
             }
             ArmActionMode::Joint => {
-                for i in 0..self.arm_dof {
-                    t[i] = (q[i] + a[i] * ik::MAX_JOINT_SPEED * self.dt).clamp(limits[i].0, limits[i].1);
-                }
-                for i in self.arm_dof..n {
-                    t[i] = finger_abs(i);
+                for (i, ti) in t.iter_mut().enumerate() {
+                    *ti = if i < self.arm_dof {
+                        (q[i] + a[i] * ik::MAX_JOINT_SPEED * self.dt).clamp(limits[i].0, limits[i].1)
+                    } else {
+                        finger_abs(i)
+                    };
                 }
             }
             ArmActionMode::Relative { arm_bound, finger_bound } => {
