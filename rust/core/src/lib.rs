@@ -9,6 +9,7 @@ pub mod error;
 pub mod math;
 pub mod model;
 pub mod reference;
+pub mod render;
 pub mod sim;
 pub mod tasks;
 

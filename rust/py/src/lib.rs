@@ -21,6 +21,9 @@ use vividex_core::tasks::builder::{build_assets, load_robot, Assets, EnvSpec};
 use vividex_core::tasks::imitation::{Evaluation, ImitationTask, RewardTerms, StepResult};
 use vividex_core::tasks::{ActionMode, Mode};
 use vividex_core::VividexError;
+use vividex_core::render::{HandGeometry, ObsMode, PointCloudObserver, RgbRenderer};
+
+mod vision;
 
 create_exception!(_vividex, VividexDataError, PyValueError, "A data file (MJCF, mesh, trajectory) is malformed.");
 create_exception!(_vividex, UnknownNameError, PyValueError, "A name (object, trajectory, task) is not among the known ones.");
@@ -202,12 +205,18 @@ fn action_vec(a: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
 struct TaskEnv {
     assets: Arc<Assets>,
     task: ImitationTask,
+    /// Which observations reset/step return (`obs_mode`).
+    obs_mode: ObsMode,
+    /// Point-cloud cameras (point-cloud modes only).
+    observer: Option<PointCloudObserver>,
+    /// RGB renderer, made on the first `render_rgb`.
+    renderer: Option<RgbRenderer>,
 }
 
 #[pymethods]
 impl TaskEnv {
     #[new]
-    #[pyo3(signature = (task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0))]
+    #[pyo3(signature = (task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, obs_mode="state", point_cloud=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         task: &str,
@@ -224,12 +233,79 @@ impl TaskEnv {
         reward: Option<&Bound<'_, PyDict>>,
         sim: Option<&Bound<'_, PyDict>>,
         seed: u64,
+        obs_mode: &str,
+        point_cloud: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         guard(|| {
+            let mode_v = vision::obs_mode(obs_mode)?;
+            let pc = vision::point_cloud_config(point_cloud)?;
             let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim)?;
             let assets = Arc::new(build_assets(&spec).map_err(to_py)?);
             let task = assets.instantiate(seed).map_err(to_py)?;
-            Ok(TaskEnv { assets, task })
+            let observer = if mode_v.has_point_cloud() { Some(PointCloudObserver::new(pc, &task.scene, seed).map_err(to_py)?) } else { None };
+            Ok(TaskEnv { assets, task, obs_mode: mode_v, observer, renderer: None })
+        })
+    }
+
+    /// `"state"`, `"pointcloud"` or `"state+pointcloud"`.
+    #[getter]
+    fn obs_mode(&self) -> &'static str {
+        match self.obs_mode {
+            ObsMode::State => "state",
+            ObsMode::PointCloud => "pointcloud",
+            ObsMode::StatePointCloud => "state+pointcloud",
+        }
+    }
+
+    /// (num_points, channels) of `point_cloud` observations (None in state mode).
+    #[getter]
+    fn point_cloud_shape(&self) -> Option<(usize, usize)> {
+        self.observer.as_ref().map(|o| (o.config.num_points, o.config.features.channels()))
+    }
+
+    /// Size of `agent_pos` (robot joint positions then velocities).
+    #[getter]
+    fn agent_pos_size(&self) -> usize {
+        2 * self.task.scene.robot.dof()
+    }
+
+    /// Number of real (not padded) points in the last point cloud.
+    #[getter]
+    fn point_cloud_valid_points(&self) -> Option<usize> {
+        self.observer.as_ref().map(|o| o.valid_points())
+    }
+
+    /// Source of each row of the last point cloud: 0 object, 1 hand, 255 padding.
+    fn point_cloud_sources<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<u8>>> {
+        let o = self.observer.as_ref().ok_or_else(|| PyValueError::new_err("point_cloud_sources needs obs_mode 'pointcloud' or 'state+pointcloud'"))?;
+        Ok(vision::sources_to_py(py, o))
+    }
+
+    /// Every fused, cropped world point of the current state before sampling: (points (M, 3)
+    /// float32, sources (M,) uint8: 0 object, 1 hand). Does not advance the sampling generator
+    /// unless depth noise is on.
+    fn fused_point_cloud<'py>(&mut self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<u8>>)> {
+        guard(|| {
+            let o = self.observer.as_mut().ok_or_else(|| PyValueError::new_err("fused_point_cloud needs obs_mode 'pointcloud' or 'state+pointcloud'"))?;
+            let (pts, src) = o.fuse(&self.task.scene);
+            let p: Vec<Vec<f32>> = pts.iter().map(|p| vec![p.x, p.y, p.z]).collect();
+            let s: Vec<u8> = src.iter().map(|s| if *s == vividex_core::render::pointcloud::PointSource::Object { 0 } else { 1 }).collect();
+            let arr = if p.is_empty() { numpy::PyArray2::zeros(py, [0, 3], false) } else { PyArray2::from_vec2(py, &p).map_err(|e| PyRuntimeError::new_err(e.to_string()))? };
+            Ok((arr, PyArray1::from_vec(py, s)))
+        })
+    }
+
+    /// An RGB image (height, width, 3) uint8 of the current state. `camera`: None (a default view
+    /// of the workspace), an upstream camera name (`front`, `left`, `right`) or a dict with `pos`
+    /// and `quat` or `target`. The goal marker is drawn translucent unless `show_marker=False`.
+    #[pyo3(signature = (width=480, height=480, camera=None, show_marker=true))]
+    fn render_rgb<'py>(&mut self, py: Python<'py>, width: usize, height: usize, camera: Option<&Bound<'py, PyAny>>, show_marker: bool) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        guard(|| {
+            let cam = vision::render_camera(camera, width, height)?;
+            if self.renderer.is_none() {
+                self.renderer = Some(RgbRenderer::new(&self.task.scene, HandGeometry::Visual).map_err(to_py)?);
+            }
+            Ok(vision::render_rgb(py, self.renderer.as_mut().unwrap(), &self.task, &cam, show_marker))
         })
     }
 
@@ -285,28 +361,36 @@ impl TaskEnv {
     }
 
     #[pyo3(signature = (seed=None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyDict>)> {
         guard(|| {
             let obs = self.task.reset(seed);
+            if let (Some(o), Some(s)) = (self.observer.as_mut(), seed) {
+                o.reseed(s);
+            }
+            let parts = vision::observe(self.obs_mode, &self.task, self.observer.as_mut(), Some(obs));
             let info = eval_dict(py, self.task.last_evaluation())?;
-            Ok((PyArray1::from_vec(py, obs), info))
+            Ok((vision::obs_to_py(py, self.obs_mode, parts, self.observer.as_ref())?, info))
         })
     }
 
     /// Steps with an action; returns (obs, reward, terminated, truncated, info).
-    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, Bound<'py, PyDict>)> {
+    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyAny>, f64, bool, bool, Bound<'py, PyDict>)> {
         guard(|| {
             let a = action_vec(action)?;
             let task = &mut self.task;
-            let r: Result<StepResult, VividexError> = py.detach(|| task.step(&a));
-            let r = r.map_err(to_py)?;
-            let obs = self.task.observation();
+            let (mode, observer) = (self.obs_mode, self.observer.as_mut());
+            let r: Result<(StepResult, vision::ObsParts), VividexError> = py.detach(|| {
+                let r = task.step(&a)?;
+                Ok((r, vision::observe(mode, task, observer, None)))
+            });
+            let (r, parts) = r.map_err(to_py)?;
+            let obs = vision::obs_to_py(py, self.obs_mode, parts, self.observer.as_ref())?;
             let info = eval_dict(py, &r.eval)?;
             terms_dict(&info, &r.reward)?;
             if r.terminated || r.truncated {
                 info.set_item("episode_metrics", metrics_dict(py, &self.task)?)?;
             }
-            Ok((PyArray1::from_vec(py, obs), r.reward.total, r.terminated, r.truncated, info))
+            Ok((obs, r.reward.total, r.terminated, r.truncated, info))
         })
     }
 
@@ -361,7 +445,14 @@ impl TaskEnv {
 
     /// A copy of this env (same assets, same state is not copied: a fresh instance with `seed`).
     fn spawn(&self, seed: u64) -> PyResult<TaskEnv> {
-        guard(|| Ok(TaskEnv { assets: self.assets.clone(), task: self.assets.instantiate(seed).map_err(to_py)? }))
+        guard(|| {
+            let task = self.assets.instantiate(seed).map_err(to_py)?;
+            let observer = match &self.observer {
+                Some(o) => Some(PointCloudObserver::with_geometry(o.config.clone(), o.geometry.clone(), &task.scene, seed).map_err(to_py)?),
+                None => None,
+            };
+            Ok(TaskEnv { assets: self.assets.clone(), task, obs_mode: self.obs_mode, observer, renderer: None })
+        })
     }
 }
 
@@ -370,12 +461,15 @@ impl TaskEnv {
 struct BatchEnv {
     tasks: Vec<ImitationTask>,
     pool: rayon::ThreadPool,
+    obs_mode: ObsMode,
+    /// One point-cloud observer per env (point-cloud modes), sharing one scene geometry.
+    observers: Vec<Option<PointCloudObserver>>,
 }
 
 #[pymethods]
 impl BatchEnv {
     #[new]
-    #[pyo3(signature = (num_envs, task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, num_threads=0))]
+    #[pyo3(signature = (num_envs, task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, num_threads=0, obs_mode="state", point_cloud=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
@@ -394,11 +488,15 @@ impl BatchEnv {
         sim: Option<&Bound<'_, PyDict>>,
         seed: u64,
         num_threads: usize,
+        obs_mode: &str,
+        point_cloud: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         guard(|| {
             if num_envs == 0 {
                 return Err(PyValueError::new_err("num_envs must be >= 1"));
             }
+            let mode_v = vision::obs_mode(obs_mode)?;
+            let pc = vision::point_cloud_config(point_cloud)?;
             let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim)?;
             let assets = build_assets(&spec).map_err(to_py)?;
             let tasks = (0..num_envs)
@@ -407,7 +505,19 @@ impl BatchEnv {
                 .map_err(to_py)?;
             let threads = if num_threads == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { num_threads };
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-            Ok(BatchEnv { tasks, pool })
+            let mut observers: Vec<Option<PointCloudObserver>> = Vec::with_capacity(num_envs);
+            if mode_v.has_point_cloud() {
+                let first = PointCloudObserver::new(pc, &tasks[0].scene, seed).map_err(to_py)?;
+                for (i, t) in tasks.iter().enumerate().skip(1) {
+                    observers.push(Some(
+                        PointCloudObserver::with_geometry(first.config.clone(), first.geometry.clone(), &t.scene, seed + i as u64).map_err(to_py)?,
+                    ));
+                }
+                observers.insert(0, Some(first));
+            } else {
+                observers.resize_with(num_envs, || None);
+            }
+            Ok(BatchEnv { tasks, pool, obs_mode: mode_v, observers })
         })
     }
 
@@ -442,17 +552,54 @@ impl BatchEnv {
         Ok(())
     }
 
-    /// Resets every env; `seeds` (one per env) re-seeds them. Returns obs (N, D).
+    /// `"state"`, `"pointcloud"` or `"state+pointcloud"`.
+    #[getter]
+    fn obs_mode(&self) -> &'static str {
+        match self.obs_mode {
+            ObsMode::State => "state",
+            ObsMode::PointCloud => "pointcloud",
+            ObsMode::StatePointCloud => "state+pointcloud",
+        }
+    }
+
+    /// (num_points, channels) of `point_cloud` observations (None in state mode).
+    #[getter]
+    fn point_cloud_shape(&self) -> Option<(usize, usize)> {
+        self.observers[0].as_ref().map(|o| (o.config.num_points, o.config.features.channels()))
+    }
+
+    /// Size of `agent_pos` (robot joint positions then velocities).
+    #[getter]
+    fn agent_pos_size(&self) -> usize {
+        2 * self.tasks[0].scene.robot.dof()
+    }
+
+    /// Resets every env; `seeds` (one per env) re-seeds them. Returns obs: (N, D) in state mode,
+    /// else a dict of arrays `agent_pos` (N, P), `point_cloud` (N, num_points, C) and `state`.
     #[pyo3(signature = (seeds=None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seeds: Option<Vec<u64>>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    fn reset<'py>(&mut self, py: Python<'py>, seeds: Option<Vec<u64>>) -> PyResult<Bound<'py, PyAny>> {
         guard(|| {
             if let Some(s) = &seeds {
                 if s.len() != self.tasks.len() {
                     return Err(PyValueError::new_err(format!("seeds must have length {}, got {}", self.tasks.len(), s.len())));
                 }
             }
-            let obs: Vec<Vec<f32>> = self.tasks.iter_mut().enumerate().map(|(i, t)| t.reset(seeds.as_ref().map(|s| s[i]))).collect();
-            PyArray2::from_vec2(py, &obs).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+            let mode = self.obs_mode;
+            let parts: Vec<vision::ObsParts> = self
+                .tasks
+                .iter_mut()
+                .zip(self.observers.iter_mut())
+                .enumerate()
+                .map(|(i, (t, o))| {
+                    let seed = seeds.as_ref().map(|s| s[i]);
+                    let obs = t.reset(seed);
+                    if let (Some(o), Some(s)) = (o.as_mut(), seed) {
+                        o.reseed(s);
+                    }
+                    vision::observe(mode, t, o.as_mut(), Some(obs))
+                })
+                .collect();
+            self.batch_obs(py, parts)
         })
     }
 
@@ -467,11 +614,11 @@ impl BatchEnv {
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f64>,
     ) -> PyResult<(
-        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyAny>,
         Bound<'py, PyArray1<f64>>,
         Bound<'py, PyArray1<bool>>,
         Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyAny>,
         Bound<'py, PyDict>,
     )> {
         guard(|| {
@@ -488,23 +635,26 @@ impl BatchEnv {
                 }
             }
             let tasks = &mut self.tasks;
+            let observers = &mut self.observers;
             let pool = &self.pool;
-            type Out = (Vec<f32>, f64, bool, bool, Option<Vec<f32>>, Evaluation, Option<[f64; 8]>);
+            let mode = self.obs_mode;
+            type Out = (vision::ObsParts, f64, bool, bool, Option<vision::ObsParts>, Evaluation, Option<[f64; 8]>);
             let out: Vec<Result<Out, VividexError>> = py.detach(|| {
                 pool.install(|| {
                     tasks
                         .par_iter_mut()
+                        .zip(observers.par_iter_mut())
                         .zip(rows.par_iter())
-                        .map(|(t, act)| {
+                        .map(|((t, o), act)| {
                             let r = t.step(act)?;
-                            let mut obs = t.observation();
+                            let mut obs = vision::observe(mode, t, o.as_mut(), None);
                             let mut final_obs = None;
                             let mut metrics = None;
                             if r.terminated || r.truncated {
                                 let m = t.metrics();
                                 metrics = Some([m.sr10, m.sr5, m.sr3, m.e_o, m.e_h, m.sr_o, m.sr_h, m.max_lift]);
-                                final_obs = Some(std::mem::take(&mut obs));
-                                obs = t.reset(None);
+                                let first = t.reset(None);
+                                final_obs = Some(std::mem::replace(&mut obs, vision::observe(mode, t, o.as_mut(), Some(first))));
                             }
                             Ok((obs, r.reward.total, r.terminated, r.truncated, final_obs, r.eval, metrics))
                         })
@@ -515,7 +665,7 @@ impl BatchEnv {
             let mut rew = Vec::with_capacity(n);
             let mut term = Vec::with_capacity(n);
             let mut trunc = Vec::with_capacity(n);
-            let dim = self.tasks[0].observation_size();
+            let zero = self.zero_obs();
             let mut fin = Vec::with_capacity(n);
             let mut goal_d = vec![0.0; n];
             let mut obj_e = vec![0.0; n];
@@ -529,7 +679,7 @@ impl BatchEnv {
                 rew.push(r);
                 term.push(te);
                 trunc.push(tr);
-                fin.push(f.unwrap_or_else(|| vec![0.0; dim]));
+                fin.push(f.unwrap_or_else(|| zero.clone()));
                 goal_d[i] = e.goal_distance;
                 obj_e[i] = e.object_error;
                 stage[i] = e.stage;
@@ -550,14 +700,18 @@ impl BatchEnv {
             for (k, name) in ["SR10", "SR5", "SR3", "E_o", "E_h", "SR_o", "SR_h", "max_lift"].iter().enumerate() {
                 infos.set_item(*name, PyArray1::from_vec(py, mcols[k].clone()))?;
             }
-            Ok((
-                PyArray2::from_vec2(py, &obs).map_err(|x| PyRuntimeError::new_err(x.to_string()))?,
-                PyArray1::from_vec(py, rew),
-                PyArray1::from_vec(py, term),
-                PyArray1::from_vec(py, trunc),
-                PyArray2::from_vec2(py, &fin).map_err(|x| PyRuntimeError::new_err(x.to_string()))?,
-                infos,
-            ))
+            Ok((self.batch_obs(py, obs)?, PyArray1::from_vec(py, rew), PyArray1::from_vec(py, term), PyArray1::from_vec(py, trunc), self.batch_obs(py, fin)?, infos))
+        })
+    }
+
+    /// Render env `i` as an RGB image (height, width, 3) uint8; see `TaskEnv.render_rgb`.
+    #[pyo3(signature = (i=0, width=480, height=480, camera=None, show_marker=true))]
+    fn render_rgb<'py>(&self, py: Python<'py>, i: usize, width: usize, height: usize, camera: Option<&Bound<'py, PyAny>>, show_marker: bool) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        guard(|| {
+            let t = self.tasks.get(i).ok_or_else(|| PyValueError::new_err(format!("env index {i} out of range")))?;
+            let cam = vision::render_camera(camera, width, height)?;
+            let mut r = RgbRenderer::new(&t.scene, HandGeometry::Visual).map_err(to_py)?;
+            Ok(vision::render_rgb(py, &mut r, t, &cam, show_marker))
         })
     }
 
@@ -565,6 +719,23 @@ impl BatchEnv {
     fn reference_actions<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let t = self.tasks.get(i).ok_or_else(|| PyValueError::new_err(format!("env index {i} out of range")))?;
         PyArray2::from_vec2(py, &t.reference_actions()).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+}
+
+impl BatchEnv {
+    fn zero_obs(&self) -> vision::ObsParts {
+        let mode = self.obs_mode;
+        let pc = self.observers[0].as_ref().map(|o| o.observation_len()).unwrap_or(0);
+        vision::ObsParts {
+            state: mode.has_state().then(|| vec![0.0; self.tasks[0].observation_size()]),
+            agent_pos: mode.has_point_cloud().then(|| vec![0.0; 2 * self.tasks[0].scene.robot.dof()]),
+            point_cloud: mode.has_point_cloud().then(|| vec![0.0; pc]),
+        }
+    }
+
+    fn batch_obs<'py>(&self, py: Python<'py>, parts: Vec<vision::ObsParts>) -> PyResult<Bound<'py, PyAny>> {
+        let (np, c) = self.observers[0].as_ref().map(|o| (o.config.num_points, o.config.features.channels())).unwrap_or((0, 0));
+        vision::batch_obs_to_py(py, self.obs_mode, parts, np, c)
     }
 }
 

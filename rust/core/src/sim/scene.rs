@@ -30,7 +30,7 @@ const GROUP_OBJECT: Group = Group::GROUP_2;
 const GROUP_TABLE: Group = Group::GROUP_3;
 
 /// Radius of the goal marker sphere (m); it is drawn, never simulated.
-const MARKER_RADIUS: f64 = 0.02;
+pub const MARKER_RADIUS: f64 = 0.02;
 
 /// Mass (kg) and principal inertia (kg m^2) of the massless spacer links of multi-joint bodies.
 const SPACER_MASS: f64 = 1e-3;
