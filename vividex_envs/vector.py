@@ -16,7 +16,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from vividex_envs import _vividex
-from vividex_envs.envs.relocate import env_kwargs
+from vividex_envs.envs.relocate import env_kwargs, observation_space_for
 
 _METRIC_KEYS = ("SR10", "SR5", "SR3", "E_o", "E_h", "SR_o", "SR_h", "max_lift")
 
@@ -30,9 +30,24 @@ def make_batch(num_envs: int, seed: int = 0, num_threads: int = 0, **kwargs) -> 
         kwargs.pop("residual_finger_scale", None), kwargs.pop("grasp_squeeze", 0.0),
     )
     kwargs.pop("render_mode", None)
+    kwargs.pop("render_camera", None)
+    kwargs.pop("render_size", None)
+    vision = {"obs_mode": kwargs.pop("obs_mode", "state"), "point_cloud": kwargs.pop("point_cloud", None)}
     if kwargs:
         raise TypeError(f"unexpected arguments: {sorted(kwargs)}")
-    return _vividex.BatchEnv(num_envs, **kw, seed=seed, num_threads=num_threads)
+    return _vividex.BatchEnv(num_envs, **kw, seed=seed, num_threads=num_threads, **vision)
+
+
+def _rows_where(done: np.ndarray, obs: Any) -> Any:
+    """Rows of `obs` (array or dict of arrays) for finished envs, NaN elsewhere."""
+    if isinstance(obs, dict):
+        return {k: _rows_where(done, v) for k, v in obs.items()}
+    mask = done.reshape((-1,) + (1,) * (obs.ndim - 1))
+    return np.where(mask, obs, np.nan).astype(np.float32)
+
+
+def _row(obs: Any, i: int) -> Any:
+    return {k: v[i] for k, v in obs.items()} if isinstance(obs, dict) else obs[i]
 
 
 class RelocateVectorEnv(VectorEnv):
@@ -50,7 +65,7 @@ class RelocateVectorEnv(VectorEnv):
         self._batch = make_batch(num_envs, seed=0, num_threads=num_threads, **kwargs)
         self.num_envs = num_envs
         self.single_action_space = spaces.Box(-1.0, 1.0, (self._batch.action_size,), np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, (self._batch.observation_size,), np.float32)
+        self.single_observation_space = observation_space_for(self._batch)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.render_mode = None
@@ -72,7 +87,7 @@ class RelocateVectorEnv(VectorEnv):
         done = term | trunc
         infos = dict(infos)
         if done.any():
-            infos["final_obs"] = np.where(done[:, None], final_obs, np.nan).astype(np.float32)
+            infos["final_obs"] = _rows_where(done, final_obs)
             infos["episode_metrics"] = {k: infos[k] for k in _METRIC_KEYS}
         for k in _METRIC_KEYS:
             infos.pop(k, None)
@@ -95,7 +110,7 @@ def make_sb3_vec_env(num_envs: int, seed: int = 0, num_threads: int = 0, **kwarg
 
         def __init__(self) -> None:
             self._batch = make_batch(num_envs, seed=seed, num_threads=num_threads, **kwargs)
-            obs_space = spaces.Box(-np.inf, np.inf, (self._batch.observation_size,), np.float32)
+            obs_space = observation_space_for(self._batch)
             act_space = spaces.Box(-1.0, 1.0, (self._batch.action_size,), np.float32)
             super().__init__(num_envs, obs_space, act_space)
             # After the base class, which resets its own seed list.
@@ -128,7 +143,7 @@ def make_sb3_vec_env(num_envs: int, seed: int = 0, num_threads: int = 0, **kwarg
             out = [{} for _ in range(self.num_envs)]
             for i in np.flatnonzero(done):
                 info = out[i]
-                info["terminal_observation"] = final_obs[i]
+                info["terminal_observation"] = _row(final_obs, i)
                 info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
                 metrics = {k: float(infos[k][i]) for k in _METRIC_KEYS}
                 info["episode_metrics"] = metrics

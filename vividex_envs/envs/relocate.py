@@ -34,6 +34,23 @@ OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = (
 )
 
 
+#: Observation modes (``obs_mode``): the state vector, or a Dict with point clouds.
+OBS_MODES = ("state", "pointcloud", "state+pointcloud")
+
+
+def observation_space_for(task: Any) -> spaces.Space:
+    """The observation space of a Rust ``TaskEnv``/``BatchEnv`` (one env) for its ``obs_mode``."""
+    state = spaces.Box(-np.inf, np.inf, (task.observation_size,), np.float32)
+    if task.obs_mode == "state":
+        return state
+    d: dict[str, spaces.Space] = {}
+    if task.obs_mode == "state+pointcloud":
+        d["state"] = state
+    d["agent_pos"] = spaces.Box(-np.inf, np.inf, (task.agent_pos_size,), np.float32)
+    d["point_cloud"] = spaces.Box(-np.inf, np.inf, tuple(task.point_cloud_shape), np.float32)
+    return spaces.Dict(d)
+
+
 def observation_slices() -> dict[str, slice]:
     """Name -> slice of the state observation."""
     out, start = {}, 0
@@ -191,7 +208,43 @@ class RelocateEnv(gym.Env):
     | `grasp_squeeze` | 0.0 | rad added to the reference's finger targets (`*J2`, `THJ3`, `-THJ0`) from the end of the pre-grasp on: the retargeted reference barely presses on the object (docs/physics.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
     | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, ... |
-    | `render_mode` | `None` | rendering is not available yet |
+    | `obs_mode` | `"state"` | `"state"` (the table above), `"pointcloud"` or `"state+pointcloud"` (Dict observations, see Point-cloud observations) |
+    | `point_cloud` | upstream | dict of point-cloud options (see Point-cloud observations) |
+    | `render_mode` | `None` | `None` or `"rgb_array"`: `render()` returns an (H, W, 3) uint8 image |
+    | `render_camera` | a view from the far side of the table | `"front"`, `"left"`, `"right"` (the upstream cameras) or a dict `{"pos", "quat" or "target", "fovy"}` |
+    | `render_size` | `(480, 480)` | (width, height) of rendered images |
+
+    ## Point-cloud observations
+    With `obs_mode="pointcloud"` the observation is `Dict(agent_pos=Box((60,)), point_cloud=Box((N, C)))`
+    (float32); `"state+pointcloud"` adds `state` (the 346-D vector). Rendered in Rust from depth cameras
+    (docs/pointcloud.md):
+
+    | Key | Shape | Content |
+    |-----|-------|---------|
+    | `agent_pos` | (60,) | robot proprioception only: 30 joint positions, then 30 joint velocities (no object state) |
+    | `point_cloud` | (N, C) | fused depth points of the object and the hand; no table (z > 1.2 mm), never the goal marker |
+    | `state` | (346,) | the state vector (`"state+pointcloud"` only) |
+
+    Point channels by `point_cloud["frame"]`: `"world"` C = 3 (p), `"target"` C = 6 (p, p - goal),
+    `"hand"` C = 21 (p, then p in the palm and the five fingertip frames), `"all"` C = 24 (p, p - goal,
+    the six hand frames). When fewer than N points are visible the real points come first and the rest
+    are (1, 1, 1) in the world frame (upstream's padding), transformed like any point.
+
+    | `point_cloud` key | Default | Meaning |
+    |-------------------|---------|---------|
+    | `num_points` | 2048 | N (upstream BC: 2048; DP3: 512) |
+    | `sampling` | `"uniform"` | `"uniform"` (random without replacement, upstream) or `"fps"` (farthest point) |
+    | `frame` | `"world"` | `"world"`, `"target"`, `"hand"` or `"all"` |
+    | `cameras` | `["front", "left", "right"]` | upstream camera names or dicts `{"name", "pos", "quat" (wxyz) or "target", "fovy", "resolution"}` |
+    | `resolution` | 256 | int or (width, height) for every camera |
+    | `fovy` | 45 | vertical field of view (degrees) for every camera |
+    | `depth_noise` | 0.0 | std (m) of Gaussian noise on each depth pixel |
+    | `crop_z_min` | 0.0012 | points at or below this height (m) are dropped (the table) |
+    | `crop_box` | None | ((xmin, ymin, zmin), (xmax, ymax, zmax)) world box points must lie in |
+    | `hand_geometry` | `"visual"` | `"visual"` (upstream's visual meshes) or `"collision"` (the physics shapes) |
+    | `hand_mesh_cell` | 0.003 | vertex-clustering cell (m) that simplifies the hand meshes for depth (0: exact) |
+
+    Sampling and depth noise are seeded by `reset(seed=...)`.
 
     Without data, the built-in stand-in objects (mustard bottle, tomato soup can, sugar box, large
     clamp, mug, banana) and a built-in scripted reference are used, and the hand is
@@ -201,7 +254,7 @@ class RelocateEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": [], "render_fps": 40}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 40}
 
     def __init__(
         self,
@@ -217,16 +270,24 @@ class RelocateEnv(gym.Env):
         reward: dict[str, Any] | None = None,
         sim: dict[str, Any] | None = None,
         render_mode: str | None = None,
+        obs_mode: str = "state",
+        point_cloud: dict[str, Any] | None = None,
+        render_camera: str | dict[str, Any] | None = None,
+        render_size: tuple[int, int] = (480, 480),
     ) -> None:
-        if render_mode is not None:
-            raise ValueError(f"render_mode {render_mode!r} is not supported yet; use None")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
         self.render_mode = render_mode
+        self._render = {"camera": render_camera, "width": int(render_size[0]), "height": int(render_size[1])}
         self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,
                                   residual_finger_scale, grasp_squeeze)
-        self._task = _vividex.TaskEnv(**self._kwargs, seed=0)
-        n_act, n_obs = self._task.action_size, self._task.observation_size
+        self._vision = {"obs_mode": obs_mode, "point_cloud": point_cloud}
+        self._task = _vividex.TaskEnv(**self._kwargs, seed=0, **self._vision)
+        n_act = self._task.action_size
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
+        self.observation_space = observation_space_for(self._task)
         self.horizon = self._task.horizon
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self._task.control_dt))}
 
@@ -247,6 +308,26 @@ class RelocateEnv(gym.Env):
             raise ValueError(f"action contains NaN or inf at indices {np.flatnonzero(~np.isfinite(a)).tolist()}")
         obs, reward, terminated, truncated, info = self._task.step(a)
         return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def render(self):
+        """An (H, W, 3) uint8 RGB image of the current state (``render_mode="rgb_array"``)."""
+        if self.render_mode is None:
+            return None
+        r = self._render
+        return self._task.render_rgb(r["width"], r["height"], r["camera"])
+
+    def render_rgb(self, width: int = 480, height: int = 480, camera: str | dict[str, Any] | None = None,
+                   show_marker: bool = True) -> np.ndarray:
+        """An RGB image from any camera, whatever the render mode."""
+        return self._task.render_rgb(width, height, camera, show_marker)
+
+    def point_cloud_sources(self) -> np.ndarray:
+        """Source of each row of the last ``point_cloud``: 0 object, 1 hand, 255 padding."""
+        return self._task.point_cloud_sources()
+
+    def fused_point_cloud(self) -> tuple[np.ndarray, np.ndarray]:
+        """All fused, cropped world points of the current state before sampling, and their sources."""
+        return self._task.fused_point_cloud()
 
     def reference_actions(self) -> np.ndarray:
         """Actions (horizon, 30) that replay this episode's augmented reference in the current action mode."""
@@ -277,7 +358,7 @@ class RelocateEnv(gym.Env):
         return self._task.metrics()
 
     def __getstate__(self):
-        return {"kwargs": self._kwargs}
+        return {"kwargs": self._kwargs, "vision": self._vision, "render_mode": self.render_mode, "render": self._render}
 
     def __setstate__(self, state):
         k = dict(state["kwargs"])
@@ -285,5 +366,8 @@ class RelocateEnv(gym.Env):
             object=k["object"], trajectory=k["trajectory"], data_dir=k["data_dir"], mode=k["mode"],
             stage=k["stage"], action_mode=k["action_mode"], residual_scale=k["residual_scale"],
             residual_finger_scale=k["residual_finger_scale"], grasp_squeeze=k["grasp_squeeze"],
-            reward=k["reward"], sim=k["sim"],
+            reward=k["reward"], sim=k["sim"], render_mode=state.get("render_mode"),
+            render_camera=state.get("render", {}).get("camera"),
+            render_size=(state.get("render", {}).get("width", 480), state.get("render", {}).get("height", 480)),
+            **state.get("vision", {}),
         )

@@ -319,9 +319,12 @@ impl Parser {
                             if !path.exists() && self.main_dir.join(file).exists() {
                                 path = self.main_dir.join(file);
                             }
-                            let scale = a
-                                .attrs
-                                .get("scale")
+                            // `scale` may come from a default class (gymnasium-robotics'
+                            // adroit_assets.xml: `<default><mesh scale="0.001 ..."/>`).
+                            let class = a.attrs.get("class").cloned().unwrap_or_else(|| "main".into());
+                            let scale = self
+                                .attr(a, &class, "scale")
+                                .as_deref()
                                 .and_then(|s| floats(&self.model.source, "scale", s).ok())
                                 .filter(|v| v.len() == 3)
                                 .map(|v| Vector3::new(v[0], v[1], v[2]))
