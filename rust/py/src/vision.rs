@@ -63,8 +63,10 @@ fn parse_resolution(r: &Bound<'_, PyAny>) -> PyResult<(usize, usize)> {
     if let Ok(n) = r.extract::<usize>() {
         return Ok((n, n));
     }
-    r.extract::<(usize, usize)>()
-        .map_err(|_| PyValueError::new_err(format!("resolution must be an int or (width, height), got {r}")))
+    match r.extract::<Vec<usize>>() {
+        Ok(v) if v.len() == 2 => Ok((v[0], v[1])),
+        _ => Err(PyValueError::new_err(format!("resolution must be an int or (width, height), got {r}"))),
+    }
 }
 
 /// Parses `point_cloud={...}` (None: upstream defaults).
