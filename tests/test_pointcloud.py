@@ -279,3 +279,15 @@ def test_pickle_keeps_the_observation_mode():
     clone = pickle.loads(pickle.dumps(env))
     assert clone.observation_space == env.observation_space
     np.testing.assert_array_equal(clone.reset(seed=1)[0]["point_cloud"], env.reset(seed=1)[0]["point_cloud"])
+
+
+def test_vividex_render_writes_a_video(tmp_path):
+    from vividex_envs.cli import main
+
+    out = tmp_path / "episode.gif"
+    assert main(["render", "reference", "--out", str(out), "--size", "64", "48", "--camera", "front"]) == 0
+    import imageio.v2 as imageio
+
+    frames = imageio.mimread(out)
+    assert len(frames) == 61 and frames[0].shape[:2] == (48, 64)
+    assert main(["render", "reference", "--out", str(tmp_path / "x.avi")]) == 2

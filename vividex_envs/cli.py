@@ -10,6 +10,9 @@ Subcommands::
     vividex evaluate POLICY|reference [--episodes 100] [--seed 0] [--data-dir D]
                         [--trajectory NAME] [--object O] [--preset P] [--env-kwargs JSON]
                         [--mode test|train] [--stage 0|1|2] [--stochastic] [--out FILE.md]
+    vividex render POLICY|reference --out FILE.mp4|FILE.gif [--seed 0] [--data-dir D]
+                        [--trajectory NAME] [--object O] [--camera front|left|right] [--size W H]
+                        [--mode test|train] [--stage 0|1|2] [--env-kwargs JSON]
 
 ``python -m vividex_envs.cli ...`` is the same. ``--data-dir`` defaults to ``$VIVIDEX_DATA``, else
 the built-in default env (no data needed).
@@ -115,7 +118,35 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--stage", type=int, choices=(0, 1, 2), default=2)
     e.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     e.add_argument("--out", default=None, help="write FILE.md, FILE.csv (episodes) and FILE.json")
+    r = sub.add_parser(
+        "render", help="record one episode (reference replay or a PPO checkpoint) as a video",
+        description="Run one episode and write its RGB frames (rendered in Rust) to an .mp4 or .gif.",
+    )
+    r.add_argument("policy", help="policy .zip, run directory, or 'reference'")
+    r.add_argument("--out", required=True, help="output .mp4 (needs imageio-ffmpeg) or .gif")
+    r.add_argument("--seed", type=int, default=0, help="episode reset seed")
+    r.add_argument("--data-dir", default=None, help="data directory (default: $VIVIDEX_DATA, else built-in)")
+    r.add_argument("--trajectory", default=None, help="sequence name or npz path")
+    r.add_argument("--object", default=None, help="object id or short name")
+    r.add_argument("--camera", default=None, help="front, left, right (upstream cameras); default: a side view")
+    r.add_argument("--size", type=_positive_int, nargs=2, default=(480, 480), metavar=("W", "H"))
+    r.add_argument("--mode", choices=("test", "train"), default="test")
+    r.add_argument("--stage", type=int, choices=(0, 1, 2), default=2)
+    r.add_argument("--env-kwargs", type=_json_dict, default=None, help="extra env kwargs as JSON")
     return parser
+
+
+def _cmd_render(a: argparse.Namespace) -> int:
+    from vividex_envs.render_video import record_episode
+
+    res = record_episode(
+        a.policy, a.out, seed=a.seed, data_dir=a.data_dir, env_kwargs=a.env_kwargs, trajectory=a.trajectory,
+        object=a.object, mode=a.mode, stage=a.stage, camera=a.camera, size=tuple(a.size),
+    )
+    m = res["episode_metrics"]
+    extra = f", final goal distance {m['final_goal_distance'] * 100:.1f} cm" if "final_goal_distance" in m else ""
+    print(f"wrote {res['path']}: {res['frames']} frames at {res['fps']} fps{extra}")
+    return 0
 
 
 def _cmd_train(a: argparse.Namespace) -> int:
@@ -181,6 +212,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if a.command == "train-state":
             code = _cmd_train(a)
+        elif a.command == "render":
+            code = _cmd_render(a)
         else:
             code = _cmd_evaluate(a)
     except (FileNotFoundError, FileExistsError, ValueError, UnknownNameError, VividexDataError) as err:

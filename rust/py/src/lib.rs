@@ -295,6 +295,37 @@ impl TaskEnv {
         })
     }
 
+    /// A fresh point cloud (num_points, C) float32 of the current state (advances the sampling
+    /// generator like an observation does).
+    fn point_cloud_observation<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        guard(|| {
+            let o = self.observer.as_mut().ok_or_else(|| PyValueError::new_err("point_cloud_observation needs obs_mode 'pointcloud' or 'state+pointcloud'"))?;
+            let task = &self.task;
+            let pc = py.detach(|| o.observe(&task.scene, &task.episode.goal));
+            let parts = vision::ObsParts { state: None, agent_pos: Some(vec![]), point_cloud: Some(pc) };
+            let d = vision::obs_to_py(py, ObsMode::PointCloud, parts, self.observer.as_ref())?;
+            d.get_item("point_cloud")
+        })
+    }
+
+    /// Depth images (cameras, H, W) float32 of the object and hand (0 = nothing seen).
+    fn depth_images<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        let o = self.observer.as_mut().ok_or_else(|| PyValueError::new_err("depth_images needs a point-cloud obs_mode"))?;
+        guard(|| vision::depth_to_py(py, o, &self.task))
+    }
+
+    /// The point-cloud cameras: list of dicts (name, width, height, fovy, focal, cx, cy, pose 4x4).
+    fn point_cloud_cameras<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyList>> {
+        let o = self.observer.as_ref().ok_or_else(|| PyValueError::new_err("point_cloud_cameras needs a point-cloud obs_mode"))?;
+        vision::cameras_to_py(py, &o.config.cameras)
+    }
+
+    /// The meshes the depth cameras see, posed in the world (for peers and exporters).
+    fn depth_meshes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyList>> {
+        let o = self.observer.as_ref().ok_or_else(|| PyValueError::new_err("depth_meshes needs a point-cloud obs_mode"))?;
+        vision::meshes_to_py(py, o, &self.task)
+    }
+
     /// An RGB image (height, width, 3) uint8 of the current state. `camera`: None (a default view
     /// of the workspace), an upstream camera name (`front`, `left`, `right`) or a dict with `pos`
     /// and `quat` or `target`. The goal marker is drawn translucent unless `show_marker=False`.

@@ -229,3 +229,53 @@ pub fn render_rgb<'py>(py: Python<'py>, renderer: &mut RgbRenderer, task: &Imita
     let img = py.detach(|| renderer.render(&task.scene, cam, show_marker));
     PyArray1::from_vec(py, img).reshape([cam.height, cam.width, 3]).expect("image size")
 }
+
+/// Camera parameters as dicts: name, width, height, fovy, focal (px), cx, cy, and
+/// `pose` (4 x 4 camera-to-world, MuJoCo convention: the camera looks along its -z axis).
+pub fn cameras_to_py<'py>(py: Python<'py>, cams: &[Camera]) -> PyResult<Bound<'py, PyList>> {
+    let out = PyList::empty(py);
+    for c in cams {
+        let d = PyDict::new(py);
+        d.set_item("name", &c.name)?;
+        d.set_item("width", c.width)?;
+        d.set_item("height", c.height)?;
+        d.set_item("fovy", c.fovy_deg)?;
+        d.set_item("focal", c.focal_px())?;
+        let (cx, cy) = c.principal_point();
+        d.set_item("cx", cx)?;
+        d.set_item("cy", cy)?;
+        let m = c.pose.to_homogeneous();
+        let rows: Vec<Vec<f64>> = (0..4).map(|i| (0..4).map(|j| m[(i, j)]).collect()).collect();
+        d.set_item("pose", PyArray2::from_vec2(py, &rows).map_err(|e| PyRuntimeError::new_err(e.to_string()))?)?;
+        out.append(d)?;
+    }
+    Ok(out)
+}
+
+/// Depth images (K, H, W) float32 (cameras of equal size) of the object and hand.
+pub fn depth_to_py<'py>(py: Python<'py>, o: &mut PointCloudObserver, task: &ImitationTask) -> PyResult<Bound<'py, PyArray3<f32>>> {
+    let (w, h) = (o.config.cameras[0].width, o.config.cameras[0].height);
+    if o.config.cameras.iter().any(|c| c.width != w || c.height != h) {
+        return Err(PyValueError::new_err("depth_images needs cameras of one resolution"));
+    }
+    let k = o.config.cameras.len();
+    let imgs = py.detach(|| o.depth_images(&task.scene));
+    PyArray1::from_vec(py, imgs.concat()).reshape([k, h, w])
+}
+
+/// The meshes the depth cameras see, posed in the world: list of dicts name, source (0 object,
+/// 1 hand), vertices (V, 3) float32, triangles (T, 3) uint32.
+pub fn meshes_to_py<'py>(py: Python<'py>, o: &PointCloudObserver, task: &ImitationTask) -> PyResult<Bound<'py, PyList>> {
+    let out = PyList::empty(py);
+    for (name, src, v, t) in o.posed_meshes(&task.scene) {
+        let d = PyDict::new(py);
+        d.set_item("name", name)?;
+        d.set_item("source", if src == PointSource::Object { 0 } else { 1 })?;
+        let flat: Vec<f32> = v.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        d.set_item("vertices", PyArray1::from_vec(py, flat).reshape([v.len(), 3])?)?;
+        let tf: Vec<u32> = t.iter().flat_map(|x| *x).collect();
+        d.set_item("triangles", PyArray1::from_vec(py, tf).reshape([t.len(), 3])?)?;
+        out.append(d)?;
+    }
+    Ok(out)
+}

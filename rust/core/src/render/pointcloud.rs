@@ -264,6 +264,36 @@ impl PointCloudObserver {
         (&self.fused, &self.sources)
     }
 
+    /// Depth images (m along each camera's optical axis, 0 where nothing is seen) of the object
+    /// and the hand, row-major `height x width` per camera.
+    pub fn depth_images(&mut self, scene: &Scene) -> Vec<Vec<f32>> {
+        let poses = self.geometry.poses(scene);
+        let mut out = vec![];
+        for (ci, cam) in self.config.cameras.iter().enumerate() {
+            let frame = &mut self.frames[ci];
+            frame.clear(cam.width, cam.height);
+            self.raster.draw(cam, &self.geometry, &poses, |p| matches!(p.label, Label::Object | Label::Hand), frame);
+            out.push(frame.inv_depth.iter().map(|&z| if z > 0.0 { 1.0 / z } else { 0.0 }).collect());
+        }
+        out
+    }
+
+    /// The meshes the depth cameras see (object and hand), in world coordinates:
+    /// (part name, source, vertices, triangles). For peers and exporters.
+    pub fn posed_meshes(&self, scene: &Scene) -> Vec<(String, PointSource, Vec<Point3<f32>>, Vec<[u32; 3]>)> {
+        let poses = self.geometry.poses(scene);
+        self.geometry
+            .parts
+            .iter()
+            .zip(&poses)
+            .filter(|(p, _)| matches!(p.label, Label::Object | Label::Hand))
+            .map(|(p, pose)| {
+                let src = if p.label == Label::Object { PointSource::Object } else { PointSource::Hand };
+                (p.name.clone(), src, p.mesh.vertices.iter().map(|v| pose * v).collect(), p.mesh.triangles.clone())
+            })
+            .collect()
+    }
+
     /// Sampled world points of the last [`Self::fuse`] (padded), in a fresh vector.
     fn sample(&mut self) -> Vec<Point3<f32>> {
         let n = self.config.num_points;
@@ -330,23 +360,26 @@ pub fn features(pts: &[Point3<f32>], kind: FrameFeatures, goal: &Vector3<f32>, t
 }
 
 /// Farthest-point sampling of `n` of `pts` starting at `first`; indices appended to `out`.
+/// O(n m); the distance update runs over separate coordinate arrays so that it vectorises.
 pub fn farthest_point_sampling(pts: &[Point3<f32>], n: usize, first: usize, out: &mut Vec<usize>) {
     let m = pts.len();
+    let xs: Vec<f32> = pts.iter().map(|p| p.x).collect();
+    let ys: Vec<f32> = pts.iter().map(|p| p.y).collect();
+    let zs: Vec<f32> = pts.iter().map(|p| p.z).collect();
     let mut dist = vec![f32::INFINITY; m];
     let mut cur = first;
     for _ in 0..n.min(m) {
         out.push(cur);
-        let c = pts[cur];
+        let (cx, cy, cz) = (xs[cur], ys[cur], zs[cur]);
+        for j in 0..m {
+            let (dx, dy, dz) = (xs[j] - cx, ys[j] - cy, zs[j] - cz);
+            dist[j] = dist[j].min(dx * dx + dy * dy + dz * dz);
+        }
         let mut best = 0;
         let mut best_d = -1.0f32;
-        for (j, p) in pts.iter().enumerate() {
-            let d = (p - c).norm_squared();
-            let dj = &mut dist[j];
-            if d < *dj {
-                *dj = d;
-            }
-            if *dj > best_d {
-                best_d = *dj;
+        for (j, &d) in dist.iter().enumerate() {
+            if d > best_d {
+                best_d = d;
                 best = j;
             }
         }
