@@ -371,16 +371,21 @@ pub fn farthest_point_sampling(pts: &[Point3<f32>], n: usize, first: usize, out:
     for _ in 0..n.min(m) {
         out.push(cur);
         let (cx, cy, cz) = (xs[cur], ys[cur], zs[cur]);
-        for j in 0..m {
-            let (dx, dy, dz) = (xs[j] - cx, ys[j] - cy, zs[j] - cz);
-            dist[j] = dist[j].min(dx * dx + dy * dy + dz * dz);
-        }
+        // Update and arg-max in blocks: the update vectorises, the per-block maxima are few.
         let mut best = 0;
         let mut best_d = -1.0f32;
-        for (j, &d) in dist.iter().enumerate() {
-            if d > best_d {
-                best_d = d;
-                best = j;
+        for (b, chunk) in dist.chunks_mut(64).enumerate() {
+            let o = b * 64;
+            let mut block_max = -1.0f32;
+            for (k, d) in chunk.iter_mut().enumerate() {
+                let j = o + k;
+                let (dx, dy, dz) = (xs[j] - cx, ys[j] - cy, zs[j] - cz);
+                *d = d.min(dx * dx + dy * dy + dz * dz);
+                block_max = block_max.max(*d);
+            }
+            if block_max > best_d {
+                best_d = block_max;
+                best = o + chunk.iter().position(|&d| d == block_max).unwrap_or(0);
             }
         }
         cur = best;
