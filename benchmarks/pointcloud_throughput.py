@@ -8,7 +8,7 @@ hits every figure alike)
   physics steps, upstream), reward and the 346-D state observation; ``a`` replays the reference
   (``reference_actions()``, mode "test"), so the hand reaches, grasps and lifts the object.
 * **ours**: ``TaskEnv(obs_mode="pointcloud").point_cloud_observation()`` on a second env stepped with
-  the same actions (same states): three 256 x 256 upstream cameras rasterised in Rust, fused,
+  the same actions (same states), timed right after that env's own step: three 256 x 256 upstream cameras rasterised in Rust, fused,
   cropped, N = 2048 points sampled uniformly (upstream), world frame. Also N = 512 by farthest-point
   sampling (DP3) and N = 2048 with all 24 channels, on the same states.
 * **Open3D peer**: ``open3d.t.geometry.RaycastingScene`` on the same triangle meshes at the same poses
@@ -27,7 +27,7 @@ target is <= 0.5.
 
 Usage::
 
-    python benchmarks/pointcloud_throughput.py [--data DIR] [--steps 40] [--cpu 0]
+    python benchmarks/pointcloud_throughput.py [--data DIR] [--steps 55] [--cpu 0]
 """
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", default=default_data_dir())
     ap.add_argument("--sequence", default=SEQUENCES[0])
-    ap.add_argument("--steps", type=int, default=40, help="timed steps of the reference replay")
+    ap.add_argument("--steps", type=int, default=55, help="timed steps of the reference replay (at most 57)")
     ap.add_argument("--cpu", type=int, default=0, help="CPU to pin to (-1: no pinning)")
     ap.add_argument("--o3d-threads", type=int, default=1)
     args = ap.parse_args()
@@ -158,10 +158,12 @@ def main() -> None:
     for t in range(n):
         a = actions[t]
         step_ms = ms(lambda: state.step(a))
-        for e in envs[1:]:
-            e.step(a)
+        # Each observation is timed right after its own env's step, as in use.
+        ours.step(a)
         o = ms(ours.point_cloud_observation)
+        fps.step(a)
         f = ms(fps.point_cloud_observation)
+        allc.step(a)
         c = ms(allc.point_cloud_observation)
         if peer is not None:
             meshes = ours.depth_meshes()

@@ -31,6 +31,12 @@ fn main() {
     for p in &o.geometry.parts {
         println!("{:24} {:?} tris {:6} closed {} oriented {} vol {:.3e}", p.name, p.label, p.mesh.triangles.len(), p.mesh.closed, p.mesh.oriented, p.mesh.signed_volume());
     }
+    for cell in [0.0015, 0.002, 0.003] {
+        let m = &o.geometry.parts[0].mesh;
+        let sm = m.simplified(cell);
+        let hand: usize = o.geometry.parts.iter().filter(|p| p.label == Label::Hand).map(|p| p.mesh.triangles.len()).sum();
+        println!("object cell {cell}: {} -> {} triangles (hand now {hand})", m.triangles.len(), sm.triangles.len());
+    }
     let n = 51;
     let goal = Vector3::zeros();
     println!("observe: {:.3} ms", median_ms(n, || { o.observe(&scene, &goal); }));
