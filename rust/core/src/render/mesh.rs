@@ -57,7 +57,32 @@ impl TriMesh {
                 t.swap(1, 2);
             }
         }
+        m.sort_by_normal();
         m
+    }
+
+    /// Orders the triangles by the direction of their normals (8 x 8 octahedral bins), so that
+    /// the rasteriser's back-face test gives long runs of the same answer (a predictable branch).
+    fn sort_by_normal(&mut self) {
+        let bin = |t: &[u32; 3]| -> u32 {
+            let a = self.vertices[t[0] as usize].coords;
+            let n = (self.vertices[t[1] as usize].coords - a).cross(&(self.vertices[t[2] as usize].coords - a));
+            let l1 = n.x.abs() + n.y.abs() + n.z.abs();
+            if !(l1 > 0.0) {
+                return 0;
+            }
+            let (mut u, mut v) = (n.x / l1, n.y / l1);
+            if n.z < 0.0 {
+                let (uu, vv) = (u, v);
+                u = (1.0 - vv.abs()) * uu.signum();
+                v = (1.0 - uu.abs()) * vv.signum();
+            }
+            let q = |x: f32| (((x + 1.0) * 4.0) as u32).min(7);
+            q(u) * 8 + q(v)
+        };
+        let mut keyed: Vec<(u32, [u32; 3])> = self.triangles.iter().map(|t| (bin(t), *t)).collect();
+        keyed.sort_by_key(|(k, _)| *k);
+        self.triangles = keyed.into_iter().map(|(_, t)| t).collect();
     }
 
     fn update_topology(&mut self) {
@@ -116,6 +141,7 @@ impl TriMesh {
         m.update_topology();
         // Clustering can pinch a surface; culling stays right when the source wound consistently.
         m.oriented = self.oriented;
+        m.sort_by_normal();
         m
     }
 
