@@ -10,6 +10,7 @@ pub mod math;
 pub mod model;
 pub mod reference;
 pub mod retarget;
+pub mod render;
 pub mod sim;
 pub mod tasks;
 

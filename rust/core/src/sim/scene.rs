@@ -34,7 +34,7 @@ const GROUP_PARTICLE: Group = Group::GROUP_4;
 const GROUP_OBJECT_LINING: Group = Group::GROUP_5;
 
 /// Radius of the goal marker sphere (m); it is drawn, never simulated.
-const MARKER_RADIUS: f64 = 0.02;
+pub const MARKER_RADIUS: f64 = 0.02;
 
 /// Mass (kg) and principal inertia (kg m^2) of the massless spacer links of multi-joint bodies.
 const SPACER_MASS: f64 = 1e-3;
