@@ -165,3 +165,4 @@ fn random_actions_stay_finite_1e5() {
     println!("10^5 random steps per task: all finite");
 }
 
+
