@@ -1,0 +1,473 @@
+"""Roll out state policies and write the successful episodes as a LeRobot dataset (format v3.0).
+
+The third step of ViViDex (spec section 5): successful rollouts of state policies are distilled into
+a visual policy. ``collect`` rolls a policy out at stage 2 (novel placements), ``mode="test"``
+(full-length episodes), with deterministic actions, keeps the episodes that succeed by the task's
+measure (default ``SR10``: final object-goal distance < 10 cm, the upstream filter) until
+``episodes`` are kept per policy or ``max_attempts`` were tried, and writes them with LeRobot's
+own writer (``LeRobotDataset.create`` / ``resume``, ``add_frame``, ``save_episode``, ``finalize``).
+
+Per frame:
+
+==========================  ===========  ==========================================================
+key                         dtype/shape  value
+==========================  ===========  ==========================================================
+``observation.state``       f32 (D,)     robot proprioception: ``agent_pos`` of the point-cloud obs
+                                         modes, else hand joint positions then velocities (60)
+``observation.point_cloud`` f32 (N, C)   the env's ``point_cloud`` (only with a point-cloud obs mode)
+``action``                  f32 (30,)    the action applied (clipped to [-1, 1])
+``next.reward``             f32 (1,)     reward of that step
+``next.done``               bool (1,)    last step of the episode
+``task``                    string       e.g. ``"relocate the tomato soup can to the goal"``
+==========================  ===========  ==========================================================
+
+Crash safety. LeRobot's parquet files are only readable once ``finalize`` wrote their footers, so
+every kept episode is committed on its own: rolled out in memory, then ``resume`` (or ``create``),
+``add_frame`` x T, ``save_episode``, ``finalize``, and the collector's journal
+``meta/vividex_collect.json`` is replaced atomically. A SIGKILL between commits leaves a complete,
+finalised dataset; one inside a commit is rolled back on the next start (``meta/`` is backed up in
+``.vividex_commit/`` before each commit; files that the journal does not list are removed). Ctrl-C
+and SIGTERM are deferred until the running commit has finished. Running ``collect`` again on the
+same root resumes: attempt counters and seeds continue from the journal.
+
+Determinism: attempt ``k`` of a policy is reset with seed ``seed + k``; the same arguments give the
+same dataset.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Sequence
+
+import numpy as np
+
+__all__ = [
+    "JOURNAL",
+    "STATE_KEY",
+    "CLOUD_KEY",
+    "collect",
+    "dataset_features",
+    "load_journal",
+    "proprioception",
+    "recover",
+    "task_string",
+]
+
+#: Keys of the dataset features.
+STATE_KEY = "observation.state"
+CLOUD_KEY = "observation.point_cloud"
+#: The collector's journal, relative to the dataset root.
+JOURNAL = "meta/vividex_collect.json"
+_BACKUP = ".vividex_commit"
+_JOURNAL_FORMAT = "vividex-collect/1"
+#: Success measures an episode can be filtered by (keys of ``info["episode_metrics"]``).
+SUCCESS_METRICS = ("SR10", "SR5", "SR3")
+
+
+def proprioception(obs: Any) -> np.ndarray:
+    """Robot proprioception of an observation: ``agent_pos`` of a Dict observation, else hand joint
+    positions and velocities (60) sliced from the 346-D state vector (no object state)."""
+    if isinstance(obs, dict):
+        return np.asarray(obs["agent_pos"], dtype=np.float32)
+    from vividex_envs.envs.relocate import observation_slices
+
+    s = observation_slices()
+    o = np.asarray(obs, dtype=np.float32)
+    return np.concatenate([o[s["hand_qpos"]], o[s["hand_qvel"]]])
+
+
+def _policy_obs(obs: Any) -> np.ndarray:
+    """The 346-D state vector a state policy reads."""
+    if isinstance(obs, dict):
+        if "state" not in obs:
+            raise ValueError("a state policy needs obs_mode 'state+pointcloud' (the observation has no 'state')")
+        return np.asarray(obs["state"], dtype=np.float32)
+    return np.asarray(obs, dtype=np.float32)
+
+
+def task_string(object_id: str) -> str:
+    """The language task of an episode: ``"relocate the tomato soup can to the goal"``."""
+    name = object_id.split("_", 1)[1] if object_id[:3].isdigit() else object_id
+    return f"relocate the {name.replace('_', ' ')} to the goal"
+
+
+def dataset_features(state_dim: int, action_dim: int = 30, cloud_shape: tuple[int, int] | None = None) -> dict:
+    """LeRobot ``features`` of a collected dataset (see the module table)."""
+    from vividex_envs.envs.relocate import OBSERVATION_LAYOUT  # noqa: F401  (documents the state layout)
+
+    feats: dict[str, dict[str, Any]] = {
+        STATE_KEY: {"dtype": "float32", "shape": (int(state_dim),), "names": None},
+        "action": {"dtype": "float32", "shape": (int(action_dim),), "names": None},
+        "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
+        "next.done": {"dtype": "bool", "shape": (1,), "names": None},
+    }
+    if cloud_shape is not None:
+        feats[CLOUD_KEY] = {"dtype": "float32", "shape": tuple(int(x) for x in cloud_shape),
+                            "names": ["point", "channel"]}
+    return feats
+
+
+# ---------------------------------------------------------------------------------------- journal
+
+
+def load_journal(root: str | os.PathLike) -> dict[str, Any] | None:
+    p = Path(root) / JOURNAL
+    if not p.is_file():
+        return None
+    j = json.loads(p.read_text())
+    if j.get("format") != _JOURNAL_FORMAT:
+        raise ValueError(f"{p}: not a vividex collect journal (format {j.get('format')!r})")
+    return j
+
+
+def _write_json_atomic(path: Path, obj: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=2, default=str)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _payload_files(root: Path) -> list[str]:
+    """Files of the dataset outside meta/ (data parquet, videos), relative to root."""
+    out = []
+    for sub in ("data", "videos"):
+        d = root / sub
+        if d.is_dir():
+            out += [str(p.relative_to(root)) for p in sorted(d.rglob("*")) if p.is_file()]
+    return out
+
+
+def recover(root: str | os.PathLike) -> bool:
+    """Undo a commit that was interrupted (SIGKILL, power loss); True if one was rolled back."""
+    root = Path(root)
+    backup = root / _BACKUP
+    if not backup.is_dir():
+        return False
+    journal = load_journal(backup) if (backup / JOURNAL).is_file() else None
+    keep = set((journal or {}).get("files", []))
+    for rel in _payload_files(root):
+        if rel not in keep:
+            (root / rel).unlink()
+    if (backup / "meta").is_dir():
+        shutil.rmtree(root / "meta", ignore_errors=True)
+        shutil.copytree(backup / "meta", root / "meta")
+    shutil.rmtree(backup)
+    return True
+
+
+# ---------------------------------------------------------------------------------------- sources
+
+
+@dataclass
+class _Source:
+    """One state policy (or the reference replay) and the env it runs in."""
+
+    policy: str
+    env_kwargs: dict[str, Any]
+    attempts: int = 0
+    kept: int = 0
+    task: str = ""
+    object_id: str = ""
+    model: Any = None
+
+    def as_json(self) -> dict[str, Any]:
+        return {"policy": self.policy, "env_kwargs": self.env_kwargs, "attempts": self.attempts,
+                "kept": self.kept, "task": self.task, "object": self.object_id}
+
+
+def _source_for(policy: str, env_kwargs: dict[str, Any] | None) -> _Source:
+    from vividex_envs.rl.evaluate import _resolve_policy_path, load_policy_metadata
+
+    if policy == "reference":
+        return _Source("reference", dict(env_kwargs or {}))
+    path = _resolve_policy_path(policy)
+    kw = dict(load_policy_metadata(path)["env_kwargs"])
+    kw.update(env_kwargs or {})
+    return _Source(str(path), kw)
+
+
+# ---------------------------------------------------------------------------------------- collect
+
+
+@dataclass
+class _Deferred:
+    """Defers SIGINT / SIGTERM while a commit runs."""
+
+    pending: list[int] = field(default_factory=list)
+
+    @contextlib.contextmanager
+    def signals(self) -> Iterator[None]:
+        try:
+            old = {s: signal.signal(s, lambda n, _f: self.pending.append(n)) for s in (signal.SIGINT, signal.SIGTERM)}
+        except ValueError:  # not in the main thread: signals cannot be handled here
+            yield
+            return
+        try:
+            yield
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+            if self.pending:
+                self.pending.clear()
+                raise KeyboardInterrupt
+
+
+def _sigterm_as_interrupt() -> contextlib.AbstractContextManager:
+    @contextlib.contextmanager
+    def cm():
+        def handler(_n, _f):
+            raise KeyboardInterrupt
+
+        try:
+            old = signal.signal(signal.SIGTERM, handler)
+        except ValueError:
+            yield
+            return
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGTERM, old)
+
+    return cm()
+
+
+def _rollout(env, source: _Source, seed: int, obs_has_cloud: bool) -> tuple[list[dict[str, Any]], dict[str, float]]:
+    """One deterministic episode; frames in memory and the episode metrics."""
+    obs, _ = env.reset(seed=int(seed))
+    ref = env.unwrapped.reference_actions() if source.model is None else None
+    frames: list[dict[str, Any]] = []
+    t, info = 0, {}
+    while True:
+        if ref is not None:
+            a = ref[min(t, len(ref) - 1)]
+        else:
+            a = source.model.predict(_policy_obs(obs), deterministic=True)[0]
+        a = np.clip(np.asarray(a, dtype=np.float32), -1.0, 1.0)
+        frame = {STATE_KEY: proprioception(obs), "action": a}
+        if obs_has_cloud:
+            frame[CLOUD_KEY] = np.asarray(obs["point_cloud"], dtype=np.float32)
+        obs, r, terminated, truncated, info = env.step(a)
+        frame["next.reward"] = np.array([r], dtype=np.float32)
+        frame["next.done"] = np.array([bool(terminated or truncated)])
+        frames.append(frame)
+        t += 1
+        if terminated or truncated:
+            break
+    m = info.get("episode_metrics") or env.unwrapped.metrics()
+    return frames, {k: float(v) for k, v in m.items()}
+
+
+def collect(
+    policies: Sequence[str],
+    root: str | os.PathLike,
+    repo_id: str,
+    episodes: int = 100,
+    *,
+    seed: int = 0,
+    max_attempts: int | None = None,
+    keep: str = "success",
+    success_metric: str = "SR10",
+    data_dir: str | os.PathLike | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    stage: int = 2,
+    push_to_hub: bool = False,
+    private: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Collect ``episodes`` kept episodes per policy into the LeRobot dataset at ``root``.
+
+    Args:
+        policies: SB3 PPO zips or run directories (their ``<zip>.json`` gives the env), or
+            ``"reference"`` (replay of the episode's reference; give its trajectory in env_kwargs).
+        root: dataset directory; created, or resumed when it holds a collect journal.
+        repo_id: LeRobot repo id (``user/name``; ``local/name`` for a dataset that stays here).
+        episodes: kept episodes wanted per policy.
+        seed: attempt k of a policy is reset with seed ``seed + k``.
+        max_attempts: attempts per policy before giving up (default ``10 * episodes``).
+        keep: ``"success"`` (the real filter, default) or ``"all"`` (keep every episode: for tests
+            and for policies that do not succeed yet).
+        success_metric: ``SR10`` (default; upstream: final object-goal distance < 0.1 m), ``SR5``, ``SR3``.
+        data_dir: data directory (default ``$VIVIDEX_DATA``, else the policy's training one, else built-in).
+        env_kwargs: gym.make kwargs merged over each policy's own (e.g. ``obs_mode``, ``point_cloud``).
+        stage: augmentation stage (2: novel placements).
+        push_to_hub: upload the dataset at the end (``LeRobotDataset.push_to_hub``).
+
+    Returns:
+        ``{"root", "repo_id", "episodes": kept total, "frames", "sources": [...], "timing": {...},
+        "resumed": bool, "recovered": bool, "interrupted": bool}``.
+    """
+    import gymnasium as gym
+    from lerobot.datasets import LeRobotDataset
+
+    import vividex_envs  # noqa: F401
+    from vividex_envs.paths import resolve_data_dir
+
+    if keep not in ("success", "all"):
+        raise ValueError(f"keep must be 'success' or 'all', got {keep!r}")
+    if success_metric not in SUCCESS_METRICS:
+        raise ValueError(f"success_metric must be one of {SUCCESS_METRICS}, got {success_metric!r}")
+    if int(episodes) <= 0:
+        raise ValueError(f"episodes must be positive, got {episodes!r}")
+    max_attempts = int(max_attempts) if max_attempts is not None else 10 * int(episodes)
+    if max_attempts <= 0:
+        raise ValueError(f"max_attempts must be positive, got {max_attempts!r}")
+    say = progress or (lambda _m: None)
+    root = Path(root).expanduser().resolve()
+    staging = root.with_name(root.name + ".partial")
+    if staging.exists():  # the first commit was interrupted: nothing of it was kept
+        shutil.rmtree(staging)
+
+    recovered = root.is_dir() and recover(root)
+    journal = load_journal(root) if root.is_dir() else None
+    if root.is_dir() and journal is None:
+        raise FileExistsError(f"{root} exists and is not a dataset written by vividex collect (no {JOURNAL})")
+    if journal is not None:
+        if journal["repo_id"] != repo_id:
+            raise ValueError(f"{root} holds repo_id {journal['repo_id']!r}, not {repo_id!r}")
+        stored = [s["policy"] for s in journal["sources"]]
+        sources = [_Source(s["policy"], s["env_kwargs"], s["attempts"], s["kept"], s["task"], s["object"])
+                   for s in journal["sources"]]
+        if policies and [_source_for(p, env_kwargs).policy for p in policies] != stored:
+            raise ValueError(f"{root} was collected from {stored}; resume with the same policies (or none)")
+        settings = journal["settings"]
+        for k, v in (("seed", seed), ("keep", keep), ("success_metric", success_metric), ("stage", stage)):
+            if settings[k] != v:
+                raise ValueError(f"{root} was collected with {k}={settings[k]!r}; got {k}={v!r}")
+    else:
+        if not policies:
+            raise ValueError("give at least one policy (a PPO zip, a run directory or 'reference')")
+        sources = [_source_for(p, env_kwargs) for p in policies]
+        settings = {"seed": int(seed), "keep": keep, "success_metric": success_metric, "stage": int(stage)}
+        journal = {"format": _JOURNAL_FORMAT, "repo_id": repo_id, "settings": settings, "sources": [],
+                   "episodes": 0, "frames": 0, "files": [], "features": None, "fps": None}
+    resumed = journal["episodes"] > 0
+
+    data = resolve_data_dir(data_dir)
+    t_roll = t_write = 0.0
+    frames_written = 0
+    interrupted = False
+    deferred = _Deferred()
+    try:
+        with _sigterm_as_interrupt():
+            for src in sources:
+                if src.kept >= episodes or src.attempts >= max_attempts:
+                    continue
+                src_data = data
+                if src_data is None and src.policy != "reference":
+                    from vividex_envs.rl.evaluate import load_policy_metadata
+
+                    trained = load_policy_metadata(src.policy).get("data_dir")
+                    if trained and Path(trained).is_dir():
+                        src_data = Path(trained)
+                env = gym.make("ViViDex-Relocate-v0", **src.env_kwargs, data_dir=src_data, mode="test", stage=stage)
+                try:
+                    if src.policy != "reference" and src.model is None:
+                        from stable_baselines3 import PPO
+
+                        src.model = PPO.load(src.policy, device="cpu")
+                    src.object_id = env.unwrapped.object_id
+                    src.task = src.task or task_string(src.object_id)
+                    obs_space = env.observation_space
+                    has_cloud = isinstance(obs_space, gym.spaces.Dict) and "point_cloud" in obs_space.spaces
+                    fps = int(env.metadata["render_fps"])
+                    while src.kept < episodes and src.attempts < max_attempts:
+                        t0 = time.perf_counter()
+                        frames, metrics = _rollout(env, src, settings["seed"] + src.attempts, has_cloud)
+                        t_roll += time.perf_counter() - t0
+                        src.attempts += 1
+                        ok = keep == "all" or metrics.get(success_metric, 0.0) >= 0.5
+                        say(f"{src.object_id}: attempt {src.attempts} {success_metric}={metrics.get(success_metric, 0):.0f} "
+                            f"{'kept' if ok else 'dropped'} ({src.kept + ok}/{episodes})")
+                        if not ok:
+                            journal["sources"] = [s.as_json() for s in sources]
+                            if root.is_dir():
+                                _write_json_atomic(root / JOURNAL, journal)
+                            continue
+                        feats = dataset_features(
+                            frames[0][STATE_KEY].shape[0], frames[0]["action"].shape[0],
+                            frames[0][CLOUD_KEY].shape if has_cloud else None)
+                        if journal["features"] is None:
+                            journal["features"], journal["fps"] = _jsonable(feats), fps
+                        elif _jsonable(feats) != journal["features"] or fps != journal["fps"]:
+                            raise ValueError(
+                                f"policy {src.policy!r} gives features {_jsonable(feats)} at {fps} fps; the dataset "
+                                f"has {journal['features']} at {journal['fps']} fps")
+                        t0 = time.perf_counter()
+                        with deferred.signals():
+                            src.kept += 1
+                            journal["sources"] = [s.as_json() for s in sources]
+                            _commit(LeRobotDataset, root, staging, repo_id, fps, feats, frames, src.task, journal)
+                        t_write += time.perf_counter() - t0
+                        frames_written += len(frames)
+                finally:
+                    env.close()
+    except KeyboardInterrupt:
+        interrupted = True
+        say("interrupted: every committed episode is kept; run the same command again to resume")
+    summary = {
+        "root": str(root), "repo_id": repo_id, "episodes": journal["episodes"], "frames": journal["frames"],
+        "sources": [s.as_json() for s in sources], "resumed": resumed, "recovered": recovered,
+        "interrupted": interrupted,
+        "timing": {"rollout_s": t_roll, "write_s": t_write, "frames_written": frames_written,
+                   "frames_written_per_s": frames_written / t_write if t_write > 0 else float("nan")},
+    }
+    if push_to_hub and not interrupted:
+        if journal["episodes"] == 0:
+            raise ValueError("nothing to push: no episode was kept")
+        push_dataset(root, repo_id, private=private)
+        summary["pushed"] = True
+    return summary
+
+
+def push_dataset(root: str | os.PathLike, repo_id: str, private: bool = False) -> None:
+    """Upload a collected dataset with ``LeRobotDataset.push_to_hub`` (needs network and a token)."""
+    from lerobot.datasets import LeRobotDataset
+
+    ds = LeRobotDataset(repo_id, root=root)
+    ds.push_to_hub(private=private, tags=["vividex", "dexterous-manipulation", "point-cloud"])
+
+
+def _jsonable(feats: dict) -> dict:
+    return json.loads(json.dumps({k: {**v, "shape": list(v["shape"])} for k, v in feats.items()}))
+
+
+def _commit(LeRobotDataset, root: Path, staging: Path, repo_id: str, fps: int, feats: dict,
+            frames: list[dict[str, Any]], task: str, journal: dict[str, Any]) -> None:
+    """Write one episode and finalise (see the module docstring: crash safety)."""
+    first = not root.is_dir()
+    if first:
+        ds = LeRobotDataset.create(repo_id, fps=fps, features=feats, root=staging, robot_type="adroit",
+                                   use_videos=False)
+        target = staging
+    else:
+        backup = root / _BACKUP
+        if backup.exists():
+            shutil.rmtree(backup)
+        backup.mkdir()
+        shutil.copytree(root / "meta", backup / "meta")  # holds the journal of the last commit
+        ds = LeRobotDataset.resume(repo_id, root=root)
+        target = root
+    try:
+        for f in frames:
+            ds.add_frame({**f, "task": task})
+        ds.save_episode()
+    finally:
+        ds.finalize()
+    journal["episodes"] += 1
+    journal["frames"] += len(frames)
+    journal["files"] = _payload_files(target)
+    _write_json_atomic(target / JOURNAL, journal)
+    if first:
+        os.replace(staging, root)
+    else:
+        shutil.rmtree(root / _BACKUP)

@@ -1,0 +1,78 @@
+"""The DP3 point-cloud encoder and state MLP shared by the diffusion policy and PointNet BC.
+
+DP3 ("3D Diffusion Policy", Ze et al. 2024; spec section 5 and lerobot-notes.md "DP3 encoder"):
+per point ``Linear C-64-128-256``, each followed by LayerNorm and ReLU, max-pool over the points,
+then ``Linear 256->64`` and LayerNorm. The proprioception goes through ``Linear state-64, ReLU,
+Linear 64-64``. One observation step is encoded as ``cat(cloud 64, state 64)`` = 128 numbers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor, nn
+
+__all__ = ["DP3PointNet", "StateMLP", "ObservationEncoder"]
+
+
+class DP3PointNet(nn.Module):
+    """``(..., N, C)`` points -> ``(..., out_dim)``; invariant to the order and number of points."""
+
+    def __init__(self, in_channels: int, hidden_dims: Sequence[int] = (64, 128, 256), out_dim: int = 64,
+                 use_layernorm: bool = True):
+        super().__init__()
+        layers: list[nn.Module] = []
+        prev = in_channels
+        for h in hidden_dims:
+            layers += [nn.Linear(prev, h), nn.LayerNorm(h) if use_layernorm else nn.Identity(), nn.ReLU()]
+            prev = h
+        self.point_mlp = nn.Sequential(*layers)
+        self.head = nn.Sequential(nn.Linear(prev, out_dim), nn.LayerNorm(out_dim) if use_layernorm else nn.Identity())
+        self.in_channels = in_channels
+        self.out_dim = out_dim
+
+    def forward(self, points: Tensor) -> Tensor:
+        if points.shape[-1] != self.in_channels:
+            raise ValueError(f"point cloud has {points.shape[-1]} channels, the encoder expects {self.in_channels}")
+        feats = self.point_mlp(points)  # (..., N, H)
+        return self.head(feats.max(dim=-2).values)
+
+
+class StateMLP(nn.Module):
+    """``(..., state_dim)`` -> ``(..., dims[-1])``: Linear, ReLU between layers, none after the last."""
+
+    def __init__(self, state_dim: int, dims: Sequence[int] = (64, 64)):
+        super().__init__()
+        layers: list[nn.Module] = []
+        prev = state_dim
+        for i, h in enumerate(dims):
+            layers.append(nn.Linear(prev, h))
+            if i < len(dims) - 1:
+                layers.append(nn.ReLU())
+            prev = h
+        self.net = nn.Sequential(*layers)
+        self.out_dim = prev
+
+    def forward(self, state: Tensor) -> Tensor:
+        return self.net(state)
+
+
+class ObservationEncoder(nn.Module):
+    """One observation step ``(state (..., S), cloud (..., N, C) or None)`` -> ``(..., out_dim)``."""
+
+    def __init__(self, state_dim: int, cloud_channels: int | None, pointnet_dims: Sequence[int],
+                 pointnet_out_dim: int, state_mlp_dims: Sequence[int], use_layernorm: bool = True):
+        super().__init__()
+        self.state_mlp = StateMLP(state_dim, state_mlp_dims)
+        self.pointnet = (None if cloud_channels is None
+                         else DP3PointNet(cloud_channels, pointnet_dims, pointnet_out_dim, use_layernorm))
+        self.out_dim = self.state_mlp.out_dim + (0 if self.pointnet is None else self.pointnet.out_dim)
+
+    def forward(self, state: Tensor, cloud: Tensor | None) -> Tensor:
+        feats = [self.state_mlp(state)]
+        if self.pointnet is not None:
+            if cloud is None:
+                raise ValueError("this policy was built with a point-cloud encoder: the batch needs the point cloud")
+            feats.append(self.pointnet(cloud))
+        return torch.cat(feats, dim=-1)
