@@ -10,6 +10,11 @@ Subcommands::
     vividex evaluate POLICY|reference [--episodes 100] [--seed 0] [--data-dir D]
                         [--trajectory NAME] [--object O] [--preset P] [--env-kwargs JSON]
                         [--mode test|train] [--stage 0|1|2] [--stochastic] [--out FILE.md]
+    vividex collect --policy PATH|reference [--policy ...] --episodes N --root DIR --repo-id ID
+                        [--keep success|all] [--push-to-hub] ...          (LeRobot extra)
+    vividex train-visual --dataset DIR --policy vividex_dp3_cpu --steps N --out DIR  (LeRobot extra)
+
+``vividex evaluate`` also takes a LeRobot checkpoint (a train-visual or lerobot-train output).
 
 ``python -m vividex_envs.cli ...`` is the same. ``--data-dir`` defaults to ``$VIVIDEX_DATA``, else
 the built-in default env (no data needed).
@@ -115,6 +120,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--stage", type=int, choices=(0, 1, 2), default=2)
     e.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     e.add_argument("--out", default=None, help="write FILE.md, FILE.csv (episodes) and FILE.json")
+
+    from vividex_envs.lerobot.cli import add_commands
+
+    add_commands(sub, _positive_int, _nonneg_int, _json_dict)
     return parser
 
 
@@ -156,10 +165,18 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
 
             env_kwargs.update(get_preset(a.preset).env_kwargs())
         env_kwargs.update(a.env_kwargs or {})
-    res = evaluate(
-        a.policy, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir, env_kwargs=env_kwargs, mode=a.mode,
-        stage=a.stage, deterministic=not a.stochastic, trajectory=a.trajectory, object=a.object, out=a.out,
-    )
+    from vividex_envs.lerobot.evaluate import is_lerobot_checkpoint
+
+    if is_lerobot_checkpoint(a.policy):
+        from vividex_envs.lerobot.cli import evaluate_command
+
+        a.env_kwargs = env_kwargs
+        res = evaluate_command(a)
+    else:
+        res = evaluate(
+            a.policy, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir, env_kwargs=env_kwargs, mode=a.mode,
+            stage=a.stage, deterministic=not a.stochastic, trajectory=a.trajectory, object=a.object, out=a.out,
+        )
     print(markdown_table(res))
     t = res["timing"]
     print(
@@ -181,6 +198,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if a.command == "train-state":
             code = _cmd_train(a)
+        elif hasattr(a, "lerobot_func"):
+            try:
+                import lerobot  # noqa: F401
+            except ImportError as err:
+                from vividex_envs.lerobot.cli import lerobot_missing_message
+
+                print(f"vividex {a.command}: error: {lerobot_missing_message(err)}", file=sys.stderr)
+                return 2
+            code = a.lerobot_func(a)
         else:
             code = _cmd_evaluate(a)
     except (FileNotFoundError, FileExistsError, ValueError, UnknownNameError, VividexDataError) as err:

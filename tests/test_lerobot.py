@@ -1,0 +1,316 @@
+"""LeRobot export, policies, training and evaluation (skipped when lerobot is not importable).
+
+Runs on the built-in env (no data needed) with the reference replay as the state policy, since the
+PPO checkpoints do not succeed yet; the success filter is tested against the env's own metrics.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("lerobot", reason="lerobot is not installed (the 'lerobot' extra, Python >= 3.12)")
+pytest.importorskip("diffusers", reason="lerobot[diffusion] is not installed")
+
+import torch  # noqa: E402
+from lerobot.datasets import LeRobotDataset  # noqa: E402
+
+from vividex_envs.lerobot import dataset as lrd  # noqa: E402
+from vividex_envs.lerobot.evaluate import evaluate_lerobot, load_lerobot_policy  # noqa: E402
+from vividex_envs.lerobot.train import train_visual  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+#: A small UNet so that the training tests stay cheap on 2 shared cores.
+TINY = {"down_dims": [32, 64, 128], "diffusion_step_embed_dim": 32}
+#: ... trained at a rate that shows progress within a few dozen steps (no warm-up).
+TINY_FAST = {**TINY, "optimizer_lr": 1e-3, "scheduler_warmup_steps": 0}
+
+
+@pytest.fixture(autouse=True)
+def _offline(monkeypatch):
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory) -> Path:
+    """Four reference-replay episodes, every one kept."""
+    root = tmp_path_factory.mktemp("lr") / "ds"
+    os.environ["HF_HUB_OFFLINE"] = "1"
+    s = lrd.collect(["reference"], root=root, repo_id="local/test", episodes=4, keep="all", seed=3)
+    assert s["episodes"] == 4
+    return root
+
+
+def test_collected_dataset_loads_with_lerobot(small_dataset):
+    ds = LeRobotDataset("local/test", root=small_dataset)
+    assert ds.num_episodes == 4
+    assert json.loads((small_dataset / "meta" / "info.json").read_text())["codebase_version"] == "v3.0"
+    assert ds.num_frames == 4 * 60  # test mode: full 60-step episodes
+    feats = ds.features
+    assert feats["observation.state"]["shape"] == (60,) and feats["action"]["shape"] == (30,)
+    item = ds[5]
+    assert item["observation.state"].shape == (60,) and item["observation.state"].dtype == torch.float32
+    assert item["action"].shape == (30,) and item["next.reward"].numel() == 1
+    assert item["task"] == "relocate the mustard bottle to the goal"
+    # Stats are per element of the state; actions lie in [-1, 1] (clipped before stepping).
+    stats = ds.meta.stats
+    assert np.asarray(stats["observation.state"]["min"]).shape == (60,)
+    assert np.asarray(stats["action"]["max"]).max() <= 1.0 and np.asarray(stats["action"]["min"]).min() >= -1.0
+    # The last frame of every episode is flagged done and no other.
+    done = np.asarray(ds.hf_dataset.with_format("numpy")["next.done"][:]).reshape(-1)
+    assert done.sum() == 4 and done[59] and not done[:59].any()
+
+
+def test_collected_frames_are_the_env_rollout(small_dataset):
+    """The stored state and actions replay the same episode in a fresh env (same seed)."""
+    import gymnasium as gym
+
+    ds = LeRobotDataset("local/test", root=small_dataset)
+    cols = ds.hf_dataset.with_format("numpy")
+    env = gym.make("ViViDex-Relocate-v0", mode="test", stage=2)
+    obs, _ = env.reset(seed=3)  # attempt 0 has seed 3
+    ref = env.unwrapped.reference_actions()
+    np.testing.assert_array_equal(np.asarray(cols["action"][:60]), np.clip(ref[:60], -1, 1).astype(np.float32))
+    np.testing.assert_allclose(np.asarray(cols["observation.state"][0]), lrd.proprioception(obs))
+    env.close()
+
+
+def test_success_filter_keeps_what_the_env_calls_success(tmp_path):
+    """Default keep='success' keeps exactly the attempts whose SR10 is 1 (checked against evaluate)."""
+    from vividex_envs.rl.evaluate import evaluate
+
+    ref = evaluate("reference", episodes=4, seed=0, mode="test", stage=2, env_kwargs={})
+    want = [int(r["SR10"]) for r in ref["episodes"]]
+    s = lrd.collect(["reference"], root=tmp_path / "ds", repo_id="local/f", episodes=4, max_attempts=4, seed=0)
+    assert s["sources"][0]["attempts"] == 4
+    assert s["episodes"] == sum(want)
+    if sum(want):
+        ds = LeRobotDataset("local/f", root=tmp_path / "ds")
+        assert ds.num_episodes == sum(want)
+
+
+def test_collection_is_deterministic(tmp_path, small_dataset):
+    lrd.collect(["reference"], root=tmp_path / "again", repo_id="local/test", episodes=4, keep="all", seed=3)
+    a = LeRobotDataset("local/test", root=small_dataset).hf_dataset.with_format("numpy")
+    b = LeRobotDataset("local/test", root=tmp_path / "again").hf_dataset.with_format("numpy")
+    for key in ("observation.state", "action", "next.reward"):
+        np.testing.assert_array_equal(np.asarray(a[key][:]), np.asarray(b[key][:]))
+
+
+def test_resume_continues_seeds_and_refuses_other_settings(tmp_path, small_dataset):
+    root = tmp_path / "ds"
+    lrd.collect(["reference"], root=root, repo_id="local/test", episodes=2, keep="all", seed=3)
+    s = lrd.collect([], root=root, repo_id="local/test", episodes=4, keep="all", seed=3)
+    assert s["resumed"] and s["episodes"] == 4
+    a = LeRobotDataset("local/test", root=small_dataset).hf_dataset.with_format("numpy")
+    b = LeRobotDataset("local/test", root=root).hf_dataset.with_format("numpy")
+    np.testing.assert_array_equal(np.asarray(a["action"][:]), np.asarray(b["action"][:]))
+    with pytest.raises(ValueError, match="seed"):
+        lrd.collect([], root=root, repo_id="local/test", episodes=5, keep="all", seed=4)
+    with pytest.raises(FileExistsError, match="not a dataset written by vividex collect"):
+        lrd.collect(["reference"], root=tmp_path, repo_id="local/test", episodes=1)
+
+
+_COLLECT_SCRIPT = """
+import sys
+from vividex_envs.lerobot.dataset import collect
+collect(["reference"], root=sys.argv[1], repo_id="local/kill", episodes=int(sys.argv[2]), keep="all")
+"""
+
+
+def _env():
+    return {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+            "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+
+
+def test_sigkill_mid_collection_leaves_finished_episodes_readable(tmp_path):
+    root = tmp_path / "ds"
+    proc = subprocess.Popen([sys.executable, "-c", _COLLECT_SCRIPT, str(root), "500"], env=_env(),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline:
+            j = lrd.load_journal(root) if (root / lrd.JOURNAL).is_file() else None
+            if j is not None and j["episodes"] >= 2:
+                break
+            assert proc.poll() is None, "collector ended early"
+            time.sleep(0.02)
+        else:
+            pytest.fail("collector did not commit 2 episodes in time")
+        time.sleep(0.1)  # into the next rollout
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    if (root / ".vividex_commit").exists():  # the kill landed inside a commit: roll it back
+        assert lrd.recover(root)
+    committed = lrd.load_journal(root)["episodes"]
+    assert committed >= 2
+    ds = LeRobotDataset("local/kill", root=root)
+    assert ds.num_episodes == committed and ds.num_frames == 60 * committed
+    assert ds[ds.num_frames - 1]["episode_index"] == committed - 1
+    # Resuming finishes the job on top of what was kept.
+    s = lrd.collect([], root=root, repo_id="local/kill", episodes=committed + 1, keep="all")
+    assert s["episodes"] == committed + 1
+    assert LeRobotDataset("local/kill", root=root).num_episodes == committed + 1
+
+
+_CRASH_IN_COMMIT = """
+import os, signal, sys
+from lerobot.datasets import LeRobotDataset
+import vividex_envs.lerobot.dataset as lrd
+# Die inside the LeRobot writer: after save_episode, before finalize wrote the parquet footers.
+LeRobotDataset.finalize = lambda self: os.kill(os.getpid(), signal.SIGKILL)
+lrd.collect([], root=sys.argv[1], repo_id="local/crash", episodes=3, keep="all")
+"""
+
+
+def test_commit_killed_inside_the_writer_is_rolled_back(tmp_path):
+    root = tmp_path / "ds"
+    lrd.collect(["reference"], root=root, repo_id="local/crash", episodes=2, keep="all")
+    r = subprocess.run([sys.executable, "-c", _CRASH_IN_COMMIT, str(root)], env=_env(), capture_output=True)
+    assert r.returncode == -signal.SIGKILL
+    assert (root / ".vividex_commit").is_dir()
+    s = lrd.collect([], root=root, repo_id="local/crash", episodes=3, keep="all")
+    assert s["recovered"] and s["episodes"] == 3
+    ds = LeRobotDataset("local/crash", root=root)
+    assert ds.num_episodes == 3 and ds.num_frames == 180
+
+
+def test_push_to_hub_goes_up_to_the_upload(small_dataset, monkeypatch):
+    """push_dataset drives LeRobot's push_to_hub up to the upload call (the network is cut there)."""
+    import huggingface_hub
+
+    calls = {}
+
+    class UploadReached(Exception):
+        pass
+
+    def create_repo(self, repo_id, **kw):
+        calls["create_repo"] = (repo_id, kw)
+
+    def upload_folder(self, **kw):
+        calls["upload_folder"] = kw
+        raise UploadReached
+
+    monkeypatch.setattr(huggingface_hub.HfApi, "create_repo", create_repo)
+    monkeypatch.setattr(huggingface_hub.HfApi, "upload_folder", upload_folder)
+    with pytest.raises(UploadReached):
+        lrd.push_dataset(small_dataset, "local/test", private=True)
+    assert calls["create_repo"] == ("local/test", {"private": True, "repo_type": "dataset", "exist_ok": True})
+    up = calls["upload_folder"]
+    assert Path(up["folder_path"]) == small_dataset and up["repo_type"] == "dataset"
+    assert (Path(up["folder_path"]) / "meta" / "info.json").is_file()
+
+
+def test_plugin_types_are_registered():
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies.factory import get_policy_class
+
+    import vividex_envs.lerobot.policies as P
+
+    for name in P.POLICY_TYPES:
+        assert name in PreTrainedConfig.get_known_choices()
+        assert get_policy_class(name).name == name
+    cfg = P.VividexDP3Config()
+    assert (cfg.horizon, cfg.n_obs_steps, cfg.n_action_steps, cfg.num_inference_steps) == (16, 2, 8, 10)
+    assert cfg.noise_scheduler_type == "DDIM" and cfg.prediction_type == "sample"
+    with pytest.raises(ValueError, match="n_action_steps"):
+        P.VividexDP3Config(n_action_steps=16)
+
+
+def test_dp3_encoder_is_permutation_invariant_and_uses_the_cloud():
+    from vividex_envs.lerobot.policies.pointnet import DP3PointNet
+
+    torch.manual_seed(0)
+    net = DP3PointNet(3)
+    pts = torch.randn(2, 512, 3)
+    out = net(pts)
+    assert out.shape == (2, 64)
+    torch.testing.assert_close(net(pts[:, torch.randperm(512)]), out)
+    assert not torch.allclose(net(pts + 0.5), out)
+    with pytest.raises(ValueError, match="channels"):
+        net(torch.randn(1, 10, 6))
+
+
+@pytest.mark.parametrize("policy_type,overrides", [("vividex_dp3_cpu", TINY_FAST), ("vividex_pointnet_bc", {})])
+def test_training_lowers_the_loss_and_the_checkpoint_reloads(tmp_path, small_dataset, policy_type, overrides):
+    s = train_visual(small_dataset, tmp_path / "run", policy_type=policy_type, steps=60, batch_size=16,
+                     overrides=overrides, log_every=10, seed=0)
+    first, last = s["losses"][1][1], s["losses"][-1][1]  # means over steps 1-10 and 51-60
+    assert last < 0.8 * first, s["losses"]
+    policy, pre, post, side = load_lerobot_policy(tmp_path / "run")
+    assert side["repo_id"] == "local/test" and policy.config.type == policy_type
+    policy.reset()
+    obs = {"observation.state": torch.zeros(60)}
+    a = post(policy.select_action(pre(obs)))
+    assert tuple(a.shape) == (1, 30)
+
+
+def test_evaluate_respects_action_chunks(tmp_path, small_dataset, monkeypatch):
+    train_visual(small_dataset, tmp_path / "run", policy_type="vividex_dp3_cpu", steps=2, batch_size=4,
+                 overrides=TINY, log_every=1)
+    from lerobot.policies.diffusion.modeling_diffusion import DiffusionModel
+
+    calls = []
+    orig = DiffusionModel.generate_actions
+
+    def counting(self, batch, noise=None):
+        calls.append(batch["observation.state"].shape)
+        return orig(self, batch, noise)
+
+    monkeypatch.setattr(DiffusionModel, "generate_actions", counting)
+    res = evaluate_lerobot(tmp_path / "run", episodes=1, seed=0)
+    assert res["mean"]["episodes"] == 1 and "SR10" in res["mean"] and res["episodes"][0]["length"] == 60
+    # 60 steps, 8-action chunks: ceil(60 / 8) = 8 plans, each from (1, n_obs=2, 60) states.
+    assert len(calls) == 8 and calls[0] == (1, 2, 60)
+    again = evaluate_lerobot(tmp_path / "run", episodes=1, seed=0)
+    assert again["episodes"][0]["return"] == res["episodes"][0]["return"]
+
+
+def test_cli_collect_train_evaluate(tmp_path, small_dataset):
+    from vividex_envs.cli import main
+
+    assert main(["collect", "--policy", "reference", "--episodes", "1", "--root", str(tmp_path / "d"),
+                 "--repo-id", "local/cli", "--keep", "all", "--quiet"]) == 0
+    assert main(["train-visual", "--dataset", str(tmp_path / "d"), "--policy", "vividex_pointnet_bc",
+                 "--steps", "2", "--batch-size", "4", "--out", str(tmp_path / "run")]) == 0
+    assert main(["evaluate", str(tmp_path / "run"), "--episodes", "1", "--out", str(tmp_path / "ev")]) == 0
+    assert json.loads((tmp_path / "ev.json").read_text())["policy_type"] == "vividex_pointnet_bc"
+    assert main(["train-visual", "--dataset", str(tmp_path / "d"), "--steps", "2", "--out", str(tmp_path / "run")]) == 2
+
+
+def _plugin_installed() -> bool:
+    try:
+        importlib.metadata.distribution("lerobot_policy_vividex")
+        return True
+    except importlib.metadata.PackageNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not _plugin_installed(), reason="plugin distribution lerobot_policy_vividex not installed")
+def test_lerobot_train_discovers_the_plugin(tmp_path, small_dataset):
+    """`lerobot-train --policy.type=vividex_dp3_cpu` (LeRobot's own CLI) trains and checkpoints."""
+    exe = Path(sys.executable).with_name("lerobot-train")
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [str(exe), "--dataset.repo_id=local/test", f"--dataset.root={small_dataset}", "--policy.type=vividex_dp3_cpu",
+         "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.down_dims=[32,64,128]", "--steps=2",
+         "--batch_size=4", "--num_workers=0", f"--output_dir={out}", "--wandb.enable=false", "--save_freq=2"],
+        env=_env(), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    assert json.loads((ckpt / "config.json").read_text())["type"] == "vividex_dp3_cpu"
+    policy, pre, post, _ = load_lerobot_policy(ckpt)
+    assert tuple(post(policy.select_action(pre({"observation.state": torch.zeros(60)}))).shape) == (1, 30)

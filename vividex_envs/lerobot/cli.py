@@ -1,0 +1,123 @@
+"""``vividex collect`` and ``vividex train-visual`` (added to ``vividex_envs.cli``'s parser).
+
+Only argparse here: LeRobot is imported when a command runs, so ``vividex --help`` works without it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+__all__ = ["COMMANDS", "add_commands", "lerobot_missing_message"]
+
+COMMANDS = ("collect", "train-visual")
+
+
+def lerobot_missing_message(err: ImportError) -> str:
+    return (f"LeRobot is not installed ({err}); install the extra: pip install -e '.[lerobot]' "
+            "(Python >= 3.12), see docs/lerobot.md")
+
+
+def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
+    c = sub.add_parser(
+        "collect", help="roll out state policies and write the successful episodes as a LeRobot dataset",
+        description="Roll out state policies (PPO zips / run directories, or 'reference') at stage 2 with "
+                    "deterministic actions and keep the episodes that succeed (SR10 by default) until --episodes "
+                    "are kept per policy. Writes a LeRobot v3.0 dataset in --root; running it again resumes.",
+    )
+    c.add_argument("--policy", action="append", default=[], metavar="PATH",
+                   help="policy zip, run directory or 'reference'; repeat for several sequences "
+                        "(may be left out when resuming)")
+    c.add_argument("--episodes", type=positive_int, default=100, help="kept episodes per policy (default 100)")
+    c.add_argument("--root", required=True, help="dataset directory (created, or resumed)")
+    c.add_argument("--repo-id", required=True, help="LeRobot repo id, e.g. local/vividex-relocate or USER/NAME")
+    c.add_argument("--seed", type=int, default=0, help="attempt k is reset with seed SEED + k")
+    c.add_argument("--max-attempts", type=positive_int, default=None,
+                   help="attempts per policy before giving up (default 10 x --episodes)")
+    c.add_argument("--keep", choices=("success", "all"), default="success",
+                   help="'success' (default: the task's success filter) or 'all' (every episode)")
+    c.add_argument("--success-metric", choices=("SR10", "SR5", "SR3"), default="SR10")
+    c.add_argument("--data-dir", default=None, help="data directory (default: $VIVIDEX_DATA, else the policy's)")
+    c.add_argument("--env-kwargs", type=json_dict, default=None,
+                   help="env kwargs merged over each policy's, e.g. '{\"obs_mode\": \"state+pointcloud\"}'")
+    c.add_argument("--push-to-hub", action="store_true", help="upload the dataset at the end")
+    c.add_argument("--private", action="store_true", help="with --push-to-hub: a private repository")
+    c.add_argument("--quiet", action="store_true", help="no per-episode lines")
+    c.set_defaults(lerobot_func=_cmd_collect)
+
+    t = sub.add_parser(
+        "train-visual", help="train a LeRobot point-cloud policy on a collected dataset",
+        description="Train vividex_dp3 / vividex_dp3_cpu / vividex_pointnet_bc on a dataset written by "
+                    "'vividex collect'. Checkpoints in LeRobot's layout: OUT/checkpoints/<step>/pretrained_model. "
+                    "With --engine lerobot, the arguments after '--' go to lerobot-train.",
+    )
+    t.add_argument("--dataset", required=True, help="dataset root written by vividex collect")
+    t.add_argument("--repo-id", default=None, help="default: the dataset's own")
+    t.add_argument("--policy", default="vividex_dp3_cpu",
+                   choices=("vividex_dp3", "vividex_dp3_cpu", "vividex_pointnet_bc"))
+    t.add_argument("--steps", type=positive_int, default=1000)
+    t.add_argument("--batch-size", type=positive_int, default=64)
+    t.add_argument("--out", required=True, help="output directory")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--device", default="cpu")
+    t.add_argument("--policy-kwargs", type=json_dict, default=None,
+                   help="policy config overrides as JSON, e.g. '{\"down_dims\": [128, 256, 512]}'")
+    t.add_argument("--log-every", type=positive_int, default=50)
+    t.add_argument("--save-every", type=positive_int, default=None, help="steps between checkpoints (default: end)")
+    t.add_argument("--engine", choices=("vividex", "lerobot"), default="vividex",
+                   help="'vividex' (in-memory windows, fast on CPU) or 'lerobot' (lerobot-train)")
+    t.add_argument("lerobot_args", nargs=argparse.REMAINDER, help="with --engine lerobot: extra lerobot-train args")
+    t.set_defaults(lerobot_func=_cmd_train_visual)
+
+
+def _cmd_collect(a: argparse.Namespace) -> int:
+    from vividex_envs.lerobot.dataset import collect
+
+    s = collect(a.policy, root=a.root, repo_id=a.repo_id, episodes=a.episodes, seed=a.seed,
+                max_attempts=a.max_attempts, keep=a.keep, success_metric=a.success_metric, data_dir=a.data_dir,
+                env_kwargs=a.env_kwargs, push_to_hub=a.push_to_hub, private=a.private,
+                progress=None if a.quiet else (lambda m: print(m, file=sys.stderr)))
+    for src in s["sources"]:
+        print(f"{src['object'] or src['policy']}: kept {src['kept']} of {src['attempts']} attempts")
+    t = s["timing"]
+    print(f"{s['root']}: {s['episodes']} episodes, {s['frames']} frames"
+          f"{' (resumed)' if s['resumed'] else ''}{' (rolled back an interrupted commit)' if s['recovered'] else ''}; "
+          f"{t['frames_written']} frames written this run at {t['frames_written_per_s']:.0f} frames/s")
+    return 130 if s["interrupted"] else 0
+
+
+def _cmd_train_visual(a: argparse.Namespace) -> int:
+    from vividex_envs.lerobot.train import run_lerobot_train, train_visual
+
+    if a.engine == "lerobot":
+        from vividex_envs.lerobot.dataset import load_journal
+
+        extra = [x for x in a.lerobot_args if x != "--"]
+        repo = a.repo_id or (load_journal(a.dataset) or {}).get("repo_id", "local/dataset")
+        args = [f"--dataset.repo_id={repo}", f"--dataset.root={a.dataset}", f"--policy.type={a.policy}",
+                f"--policy.device={a.device}", "--policy.push_to_hub=false", f"--steps={a.steps}",
+                f"--batch_size={a.batch_size}", "--num_workers=0", f"--output_dir={a.out}", "--wandb.enable=false",
+                f"--seed={a.seed}", f"--log_freq={a.log_every}", f"--save_freq={a.save_every or a.steps}"]
+        for k, v in (a.policy_kwargs or {}).items():
+            args.append(f"--policy.{k}={json.dumps(v) if not isinstance(v, str) else v}")
+        return run_lerobot_train(args + extra)
+    if a.lerobot_args and [x for x in a.lerobot_args if x != "--"]:
+        raise ValueError(f"extra arguments {a.lerobot_args} need --engine lerobot")
+    s = train_visual(a.dataset, a.out, policy_type=a.policy, steps=a.steps, batch_size=a.batch_size, seed=a.seed,
+                     repo_id=a.repo_id, overrides=a.policy_kwargs, device=a.device, log_every=a.log_every,
+                     save_every=a.save_every, progress=lambda m: print(m, file=sys.stderr))
+    print(f"{a.policy}: {s['steps']} steps, loss {s['first_loss']:.4f} -> {s['last_loss']:.4f}, "
+          f"{s['step_s']:.3f} s/step; checkpoint {s['checkpoint']}")
+    return 0
+
+
+def evaluate_command(a: argparse.Namespace) -> dict[str, Any]:
+    """``vividex evaluate CHECKPOINT`` for a LeRobot checkpoint (called by vividex_envs.cli)."""
+    from vividex_envs.lerobot.evaluate import evaluate_lerobot
+
+    if a.stochastic:
+        raise ValueError("--stochastic applies to PPO policies; a LeRobot policy samples as it was trained")
+    return evaluate_lerobot(a.policy, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir, env_kwargs=a.env_kwargs,
+                            mode=a.mode, stage=a.stage, trajectory=a.trajectory, object=a.object, out=a.out)

@@ -1,0 +1,227 @@
+"""Train a LeRobot visual policy (``vividex_dp3``, ``vividex_dp3_cpu``, ``vividex_pointnet_bc``) on a
+dataset written by ``vividex collect``.
+
+Two engines:
+
+``engine="vividex"`` (default)
+    A small loop for CPUs: the dataset columns are read once into memory
+    (``hf_dataset.with_format("numpy")``) and windows of ``n_obs_steps`` observations and
+    ``horizon`` actions are cut per episode the way LeRobot's ``delta_timestamps`` do (copies of the
+    first / last frame at the edges, ``action_is_pad`` marks them), instead of LeRobot's per-item
+    ``__getitem__`` (~70 ms an item for a 2048-point cloud on this CPU). Policy, pre/post-processors,
+    optimiser and scheduler are LeRobot's (``make_policy``, ``make_pre_post_processors``, the
+    config's optimiser / scheduler presets). Checkpoints have LeRobot's layout:
+    ``OUT/checkpoints/<step>/pretrained_model`` (``config.json``, ``model.safetensors``, processors),
+    plus ``vividex.json`` (the env the dataset was collected in), ``OUT/checkpoints/last`` -> latest.
+``engine="lerobot"``
+    LeRobot's own trainer, ``lerobot-train`` in this process with the plugin registered; extra
+    arguments pass through (``--policy.down_dims=[...]`` and so on).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+__all__ = ["WindowSampler", "make_policy_for_dataset", "run_lerobot_train", "train_visual"]
+
+
+class WindowSampler:
+    """Random training windows from a LeRobot dataset held in memory.
+
+    ``sample(rng, batch_size)`` returns numpy arrays: each observation key ``(B, n_obs, ...)``
+    (or ``(B, ...)`` when ``n_obs`` is None), ``action`` ``(B, horizon, A)`` (or ``(B, A)``) and
+    ``action_is_pad`` ``(B, horizon)``.
+    """
+
+    def __init__(self, dataset, obs_keys: Sequence[str], n_obs: int | None, horizon: int | None):
+        cols = dataset.hf_dataset.with_format("numpy")
+        self.obs = {k: _column(cols, k) for k in obs_keys}
+        self.action = _column(cols, "action")
+        ep = dataset.meta.episodes
+        starts = np.asarray(ep["dataset_from_index"], dtype=np.int64)
+        ends = np.asarray(ep["dataset_to_index"], dtype=np.int64)
+        base = int(starts.min())
+        self.starts, self.ends = starts - base, ends - base
+        self.frame_start = np.zeros(len(self.action), dtype=np.int64)
+        self.frame_end = np.zeros(len(self.action), dtype=np.int64)
+        for s, e in zip(self.starts, self.ends):
+            self.frame_start[s:e], self.frame_end[s:e] = s, e
+        self.n_obs, self.horizon = n_obs, horizon
+
+    def __len__(self) -> int:
+        return len(self.action)
+
+    def sample(self, rng: np.random.Generator, batch_size: int) -> dict[str, np.ndarray]:
+        idx = rng.integers(0, len(self.action), size=batch_size)
+        lo, hi = self.frame_start[idx][:, None], self.frame_end[idx][:, None] - 1
+        out: dict[str, np.ndarray] = {}
+        if self.n_obs is None:
+            for k, v in self.obs.items():
+                out[k] = v[idx]
+        else:
+            o = idx[:, None] + np.arange(1 - self.n_obs, 1)[None]
+            o = np.clip(o, lo, hi)
+            for k, v in self.obs.items():
+                out[k] = v[o]
+        if self.horizon is None:
+            out["action"] = self.action[idx]
+        else:
+            first = 1 - (self.n_obs or 1)
+            a = idx[:, None] + np.arange(first, first + self.horizon)[None]
+            out["action_is_pad"] = (a < lo) | (a > hi)
+            out["action"] = self.action[np.clip(a, lo, hi)]
+        return out
+
+
+def _column(cols, key: str) -> np.ndarray:
+    """A whole column as one float32 array ``(frames, ...)``."""
+    v = cols[key][:] if not isinstance(cols[key], np.ndarray) else cols[key]
+    v = np.asarray(v)
+    if v.dtype == object:
+        v = np.stack([np.asarray(x) for x in v])
+    return np.ascontiguousarray(v, dtype=np.float32)
+
+
+def make_policy_for_dataset(policy_type: str, meta, overrides: dict[str, Any] | None = None, device: str = "cpu"):
+    """(policy, preprocessor, postprocessor) for a dataset's features and stats."""
+    import vividex_envs.lerobot.policies  # noqa: F401  (registers the policy types)
+    from lerobot.policies.factory import make_policy, make_policy_config, make_pre_post_processors
+
+    cfg = make_policy_config(policy_type, device=device, push_to_hub=False, **(overrides or {}))
+    policy = make_policy(cfg, ds_meta=meta)
+    pre, post = make_pre_post_processors(cfg, dataset_stats=meta.stats)
+    return policy, pre, post
+
+
+def _to_torch(batch: dict[str, np.ndarray]):
+    import torch
+
+    return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in batch.items()}
+
+
+def train_visual(
+    dataset_root: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    *,
+    policy_type: str = "vividex_dp3_cpu",
+    steps: int = 1000,
+    batch_size: int = 64,
+    seed: int = 0,
+    repo_id: str | None = None,
+    overrides: dict[str, Any] | None = None,
+    device: str = "cpu",
+    log_every: int = 50,
+    save_every: int | None = None,
+    torch_threads: int | None = 1,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Train ``policy_type`` on the dataset at ``dataset_root``; checkpoints under ``out_dir``.
+
+    Returns ``{"out_dir", "checkpoint", "losses": [(step, loss)], "first_loss", "last_loss",
+    "seconds", "step_s"}``; the loss values are means over ``log_every`` steps. ``torch_threads``
+    defaults to 1: on this 2-core machine, shared, 2 threads made a step 6x slower (docs/lerobot.md).
+    """
+    import torch
+    from lerobot.datasets import LeRobotDataset
+
+    from vividex_envs.lerobot.dataset import load_journal
+
+    say = progress or (lambda _m: None)
+    root = Path(dataset_root).expanduser().resolve()
+    journal = load_journal(root) or {}
+    repo_id = repo_id or journal.get("repo_id") or f"local/{root.name}"
+    out = Path(out_dir).expanduser()
+    if (out / "checkpoints").exists():
+        raise FileExistsError(f"{out} already holds checkpoints; choose another --out")
+    if int(steps) <= 0 or int(batch_size) <= 0:
+        raise ValueError(f"steps and batch_size must be positive, got {steps!r}, {batch_size!r}")
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    if torch_threads:
+        torch.set_num_threads(int(torch_threads))
+
+    ds = LeRobotDataset(repo_id, root=root)
+    policy, pre, post = make_policy_for_dataset(policy_type, ds.meta, overrides, device)
+    cfg = policy.config
+    obs_keys = [k for k in cfg.input_features]
+    n_obs = cfg.n_obs_steps if policy_type.startswith("vividex_dp3") else None
+    horizon = cfg.horizon if policy_type.startswith("vividex_dp3") else None
+    sampler = WindowSampler(ds, obs_keys, n_obs, horizon)
+    opt_cfg = cfg.get_optimizer_preset()
+    optimizer = opt_cfg.build(policy.get_optim_params())
+    sched_cfg = cfg.get_scheduler_preset()
+    scheduler = sched_cfg.build(optimizer, int(steps)) if sched_cfg is not None else None
+    grad_clip = getattr(opt_cfg, "grad_clip_norm", None)
+
+    policy.train()
+    losses: list[tuple[int, float]] = []
+    acc, n_acc = 0.0, 0
+    t0 = time.perf_counter()
+    save_every = int(save_every) if save_every else int(steps)
+    ckpt = None
+    for step in range(1, int(steps) + 1):
+        batch = pre(_to_torch(sampler.sample(rng, int(batch_size))))
+        loss, _ = policy.forward(batch)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if grad_clip:
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), grad_clip)
+        optimizer.step()
+        if scheduler is not None:
+            scheduler.step()
+        acc += float(loss.detach())
+        n_acc += 1
+        if step % log_every == 0 or step == int(steps) or step == 1:
+            losses.append((step, acc / n_acc))
+            say(f"step {step}/{steps} loss {acc / n_acc:.4f} ({(time.perf_counter() - t0) / step:.3f} s/step)")
+            acc, n_acc = 0.0, 0
+        if step % save_every == 0 or step == int(steps):
+            ckpt = save_checkpoint(out, step, policy, pre, post, journal, root, repo_id)
+    dt = time.perf_counter() - t0
+    summary = {"out_dir": str(out), "checkpoint": str(ckpt), "policy_type": policy_type, "steps": int(steps),
+               "batch_size": int(batch_size), "losses": losses, "first_loss": losses[0][1],
+               "last_loss": losses[-1][1], "seconds": dt, "step_s": dt / int(steps), "frames": len(sampler)}
+    (out / "train_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def save_checkpoint(out: Path, step: int, policy, pre, post, journal: dict, root: Path, repo_id: str) -> Path:
+    """``OUT/checkpoints/<step>/pretrained_model`` in LeRobot's layout, plus ``vividex.json``."""
+    d = out / "checkpoints" / f"{step:06d}" / "pretrained_model"
+    d.mkdir(parents=True, exist_ok=True)
+    policy.save_pretrained(d)
+    pre.save_pretrained(d)
+    post.save_pretrained(d)
+    sources = journal.get("sources", [])
+    side = {"format": "vividex-visual-policy/1", "dataset_root": str(root), "repo_id": repo_id,
+            "env_kwargs": sources[0]["env_kwargs"] if sources else {},
+            "sources": [{"policy": s["policy"], "object": s.get("object"), "env_kwargs": s["env_kwargs"]} for s in sources],
+            "step": step}
+    (d / "vividex.json").write_text(json.dumps(side, indent=2, default=str) + "\n")
+    last = out / "checkpoints" / "last"
+    if last.is_symlink() or last.exists():
+        last.unlink()
+    last.symlink_to(f"{step:06d}")
+    return d
+
+
+def run_lerobot_train(args: Sequence[str]) -> int:
+    """``lerobot-train ARGS`` in this process, with the vividex policy types registered."""
+    import vividex_envs.lerobot.policies  # noqa: F401
+    from lerobot.scripts import lerobot_train
+
+    old = sys.argv
+    sys.argv = ["lerobot-train", *args]
+    try:
+        lerobot_train.main()
+    finally:
+        sys.argv = old
+    return 0
