@@ -30,6 +30,8 @@ from vividex_envs.lerobot.train import train_visual  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 #: A small UNet so that the training tests stay cheap on 2 shared cores.
+#: Small clouds keep the tests cheap; "target" gives 6 channels (p, p - goal).
+CLOUD = {"num_points": 256, "frame": "target"}
 TINY = {"down_dims": [32, 64, 128], "diffusion_step_embed_dim": 32}
 #: ... trained at a rate that shows progress within a few dozen steps (no warm-up).
 TINY_FAST = {**TINY, "optimizer_lr": 1e-3, "scheduler_warmup_steps": 0}
@@ -43,10 +45,10 @@ def _offline(monkeypatch):
 
 @pytest.fixture(scope="module")
 def small_dataset(tmp_path_factory) -> Path:
-    """Four reference-replay episodes, every one kept."""
+    """Four reference-replay episodes, every one kept, with 256-point target-frame clouds (C = 6)."""
     root = tmp_path_factory.mktemp("lr") / "ds"
     os.environ["HF_HUB_OFFLINE"] = "1"
-    s = lrd.collect(["reference"], root=root, repo_id="local/test", episodes=4, keep="all", seed=3)
+    s = lrd.collect(["reference"], root=root, repo_id="local/test", episodes=4, keep="all", seed=3, point_cloud=CLOUD)
     assert s["episodes"] == 4
     return root
 
@@ -62,10 +64,17 @@ def test_collected_dataset_loads_with_lerobot(small_dataset):
     assert item["observation.state"].shape == (60,) and item["observation.state"].dtype == torch.float32
     assert item["action"].shape == (30,) and item["next.reward"].numel() == 1
     assert item["task"] == "relocate the mustard bottle to the goal"
+    assert feats["observation.point_cloud"]["shape"] == (256, 6)
+    assert item["observation.point_cloud"].shape == (256, 6) and item["observation.point_cloud"].dtype == torch.float32
     # Stats are per element of the state; actions lie in [-1, 1] (clipped before stepping).
     stats = ds.meta.stats
     assert np.asarray(stats["observation.state"]["min"]).shape == (60,)
     assert np.asarray(stats["action"]["max"]).max() <= 1.0 and np.asarray(stats["action"]["min"]).min() >= -1.0
+    # Cloud stats are per channel, pooled over points and frames (DP3's per-xyz normaliser).
+    clouds = np.asarray(ds.hf_dataset.with_format("numpy")["observation.point_cloud"][:])
+    assert clouds.shape == (240, 256, 6)
+    np.testing.assert_allclose(np.asarray(stats["observation.point_cloud"]["min"]).reshape(-1), clouds.min(axis=(0, 1)), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(stats["observation.point_cloud"]["max"]).reshape(-1), clouds.max(axis=(0, 1)), rtol=1e-6)
     # The last frame of every episode is flagged done and no other.
     done = np.asarray(ds.hf_dataset.with_format("numpy")["next.done"][:]).reshape(-1)
     assert done.sum() == 4 and done[59] and not done[:59].any()
@@ -77,11 +86,12 @@ def test_collected_frames_are_the_env_rollout(small_dataset):
 
     ds = LeRobotDataset("local/test", root=small_dataset)
     cols = ds.hf_dataset.with_format("numpy")
-    env = gym.make("ViViDex-Relocate-v0", mode="test", stage=2)
+    env = gym.make("ViViDex-Relocate-v0", mode="test", stage=2, obs_mode="state+pointcloud", point_cloud=CLOUD)
     obs, _ = env.reset(seed=3)  # attempt 0 has seed 3
     ref = env.unwrapped.reference_actions()
     np.testing.assert_array_equal(np.asarray(cols["action"][:60]), np.clip(ref[:60], -1, 1).astype(np.float32))
-    np.testing.assert_allclose(np.asarray(cols["observation.state"][0]), lrd.proprioception(obs))
+    np.testing.assert_allclose(np.asarray(cols["observation.state"][0]), obs["agent_pos"])
+    np.testing.assert_array_equal(np.asarray(cols["observation.point_cloud"][0]), obs["point_cloud"])
     env.close()
 
 
@@ -91,25 +101,28 @@ def test_success_filter_keeps_what_the_env_calls_success(tmp_path):
 
     ref = evaluate("reference", episodes=4, seed=0, mode="test", stage=2, env_kwargs={})
     want = [int(r["SR10"]) for r in ref["episodes"]]
-    s = lrd.collect(["reference"], root=tmp_path / "ds", repo_id="local/f", episodes=4, max_attempts=4, seed=0)
+    s = lrd.collect(["reference"], root=tmp_path / "ds", repo_id="local/f", episodes=4, max_attempts=4, seed=0,
+                    point_cloud=False)
     assert s["sources"][0]["attempts"] == 4
     assert s["episodes"] == sum(want)
     if sum(want):
         ds = LeRobotDataset("local/f", root=tmp_path / "ds")
         assert ds.num_episodes == sum(want)
+        assert "observation.point_cloud" not in ds.features and ds.features["observation.state"]["shape"] == (60,)
 
 
 def test_collection_is_deterministic(tmp_path, small_dataset):
-    lrd.collect(["reference"], root=tmp_path / "again", repo_id="local/test", episodes=4, keep="all", seed=3)
+    lrd.collect(["reference"], root=tmp_path / "again", repo_id="local/test", episodes=4, keep="all", seed=3,
+                point_cloud=CLOUD)
     a = LeRobotDataset("local/test", root=small_dataset).hf_dataset.with_format("numpy")
     b = LeRobotDataset("local/test", root=tmp_path / "again").hf_dataset.with_format("numpy")
-    for key in ("observation.state", "action", "next.reward"):
+    for key in ("observation.state", "observation.point_cloud", "action", "next.reward"):
         np.testing.assert_array_equal(np.asarray(a[key][:]), np.asarray(b[key][:]))
 
 
 def test_resume_continues_seeds_and_refuses_other_settings(tmp_path, small_dataset):
     root = tmp_path / "ds"
-    lrd.collect(["reference"], root=root, repo_id="local/test", episodes=2, keep="all", seed=3)
+    lrd.collect(["reference"], root=root, repo_id="local/test", episodes=2, keep="all", seed=3, point_cloud=CLOUD)
     s = lrd.collect([], root=root, repo_id="local/test", episodes=4, keep="all", seed=3)
     assert s["resumed"] and s["episodes"] == 4
     a = LeRobotDataset("local/test", root=small_dataset).hf_dataset.with_format("numpy")
@@ -124,7 +137,8 @@ def test_resume_continues_seeds_and_refuses_other_settings(tmp_path, small_datas
 _COLLECT_SCRIPT = """
 import sys
 from vividex_envs.lerobot.dataset import collect
-collect(["reference"], root=sys.argv[1], repo_id="local/kill", episodes=int(sys.argv[2]), keep="all")
+collect(["reference"], root=sys.argv[1], repo_id="local/kill", episodes=int(sys.argv[2]), keep="all",
+        point_cloud={"num_points": 128})
 """
 
 
@@ -178,7 +192,7 @@ lrd.collect([], root=sys.argv[1], repo_id="local/crash", episodes=3, keep="all")
 
 def test_commit_killed_inside_the_writer_is_rolled_back(tmp_path):
     root = tmp_path / "ds"
-    lrd.collect(["reference"], root=root, repo_id="local/crash", episodes=2, keep="all")
+    lrd.collect(["reference"], root=root, repo_id="local/crash", episodes=2, keep="all", point_cloud={"num_points": 128})
     r = subprocess.run([sys.executable, "-c", _CRASH_IN_COMMIT, str(root)], env=_env(), capture_output=True)
     assert r.returncode == -signal.SIGKILL
     assert (root / ".vividex_commit").is_dir()
@@ -253,7 +267,7 @@ def test_training_lowers_the_loss_and_the_checkpoint_reloads(tmp_path, small_dat
     policy, pre, post, side = load_lerobot_policy(tmp_path / "run")
     assert side["repo_id"] == "local/test" and policy.config.type == policy_type
     policy.reset()
-    obs = {"observation.state": torch.zeros(60)}
+    obs = {"observation.state": torch.zeros(60), "observation.point_cloud": torch.zeros(1, 256, 6)}
     a = post(policy.select_action(pre(obs)))
     assert tuple(a.shape) == (1, 30)
 
@@ -283,7 +297,7 @@ def test_cli_collect_train_evaluate(tmp_path, small_dataset):
     from vividex_envs.cli import main
 
     assert main(["collect", "--policy", "reference", "--episodes", "1", "--root", str(tmp_path / "d"),
-                 "--repo-id", "local/cli", "--keep", "all", "--quiet"]) == 0
+                 "--repo-id", "local/cli", "--keep", "all", "--quiet", "--points", "64"]) == 0
     assert main(["train-visual", "--dataset", str(tmp_path / "d"), "--policy", "vividex_pointnet_bc",
                  "--steps", "2", "--batch-size", "4", "--out", str(tmp_path / "run")]) == 0
     assert main(["evaluate", str(tmp_path / "run"), "--episodes", "1", "--out", str(tmp_path / "ev")]) == 0
@@ -313,4 +327,5 @@ def test_lerobot_train_discovers_the_plugin(tmp_path, small_dataset):
     ckpt = out / "checkpoints" / "last" / "pretrained_model"
     assert json.loads((ckpt / "config.json").read_text())["type"] == "vividex_dp3_cpu"
     policy, pre, post, _ = load_lerobot_policy(ckpt)
-    assert tuple(post(policy.select_action(pre({"observation.state": torch.zeros(60)}))).shape) == (1, 30)
+    obs = {"observation.state": torch.zeros(60), "observation.point_cloud": torch.zeros(1, 256, 6)}
+    assert tuple(post(policy.select_action(pre(obs))).shape) == (1, 30)

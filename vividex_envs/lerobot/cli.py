@@ -42,6 +42,12 @@ def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
     c.add_argument("--data-dir", default=None, help="data directory (default: $VIVIDEX_DATA, else the policy's)")
     c.add_argument("--env-kwargs", type=json_dict, default=None,
                    help="env kwargs merged over each policy's, e.g. '{\"obs_mode\": \"state+pointcloud\"}'")
+    c.add_argument("--points", type=positive_int, default=None,
+                   help="points per cloud (default: the env's, 2048); the env runs in obs_mode state+pointcloud")
+    c.add_argument("--frame", choices=("world", "target", "hand", "all"), default=None,
+                   help="point channels: world xyz (3), target (6), hand (21), all (24); default world")
+    c.add_argument("--sampling", choices=("uniform", "fps"), default=None, help="point sampling (default uniform)")
+    c.add_argument("--state-only", action="store_true", help="no point clouds: observation.state only")
     c.add_argument("--push-to-hub", action="store_true", help="upload the dataset at the end")
     c.add_argument("--private", action="store_true", help="with --push-to-hub: a private repository")
     c.add_argument("--quiet", action="store_true", help="no per-episode lines")
@@ -75,7 +81,13 @@ def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
 def _cmd_collect(a: argparse.Namespace) -> int:
     from vividex_envs.lerobot.dataset import collect
 
-    s = collect(a.policy, root=a.root, repo_id=a.repo_id, episodes=a.episodes, seed=a.seed,
+    pc: Any = False
+    if not a.state_only:
+        pc = {k: v for k, v in (("num_points", a.points), ("frame", a.frame), ("sampling", a.sampling)) if v is not None}
+        pc = pc or True
+    elif a.points or a.frame or a.sampling:
+        raise ValueError("--points / --frame / --sampling need point clouds; drop --state-only")
+    s = collect(a.policy, root=a.root, point_cloud=pc, repo_id=a.repo_id, episodes=a.episodes, seed=a.seed,
                 max_attempts=a.max_attempts, keep=a.keep, success_metric=a.success_metric, data_dir=a.data_dir,
                 env_kwargs=a.env_kwargs, push_to_hub=a.push_to_hub, private=a.private,
                 progress=None if a.quiet else (lambda m: print(m, file=sys.stderr)))

@@ -280,6 +280,7 @@ def collect(
     data_dir: str | os.PathLike | None = None,
     env_kwargs: dict[str, Any] | None = None,
     stage: int = 2,
+    point_cloud: dict[str, Any] | None | bool = True,
     push_to_hub: bool = False,
     private: bool = False,
     progress: Callable[[str], None] | None = None,
@@ -298,8 +299,13 @@ def collect(
             and for policies that do not succeed yet).
         success_metric: ``SR10`` (default; upstream: final object-goal distance < 0.1 m), ``SR5``, ``SR3``.
         data_dir: data directory (default ``$VIVIDEX_DATA``, else the policy's training one, else built-in).
-        env_kwargs: gym.make kwargs merged over each policy's own (e.g. ``obs_mode``, ``point_cloud``).
+        env_kwargs: gym.make kwargs merged over each policy's own.
         stage: augmentation stage (2: novel placements).
+        point_cloud: ``True`` (default: the env's point-cloud defaults, 2048 world-frame points), a
+            dict of the env's ``point_cloud`` options (``num_points``, ``frame``, ``sampling``, ...),
+            or ``False`` for a state-only dataset. The env then runs with
+            ``obs_mode="state+pointcloud"``: the state policy reads ``state``, the dataset gets
+            ``agent_pos`` and ``point_cloud``.
         push_to_hub: upload the dataset at the end (``LeRobotDataset.push_to_hub``).
 
     Returns:
@@ -346,7 +352,10 @@ def collect(
     else:
         if not policies:
             raise ValueError("give at least one policy (a PPO zip, a run directory or 'reference')")
-        sources = [_source_for(p, env_kwargs) for p in policies]
+        vision: dict[str, Any] = {}
+        if point_cloud is not False and point_cloud is not None:
+            vision = {"obs_mode": "state+pointcloud", "point_cloud": None if point_cloud is True else dict(point_cloud)}
+        sources = [_source_for(p, {**vision, **(env_kwargs or {})}) for p in policies]
         settings = {"seed": int(seed), "keep": keep, "success_metric": success_metric, "stage": int(stage)}
         journal = {"format": _JOURNAL_FORMAT, "repo_id": repo_id, "settings": settings, "sources": [],
                    "episodes": 0, "frames": 0, "files": [], "features": None, "fps": None}

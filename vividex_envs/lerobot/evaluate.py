@@ -1,7 +1,8 @@
 """Evaluate a LeRobot policy checkpoint (``vividex train-visual`` or ``lerobot-train`` output) in the env.
 
 The policy runs in the env it was trained for (``vividex.json`` beside the checkpoint: the env
-kwargs of the collected dataset, with its ``obs_mode`` and ``point_cloud`` settings), at
+kwargs of the collected dataset, with its ``point_cloud`` settings, in ``obs_mode="pointcloud"``:
+agent_pos and the cloud, no privileged state), at
 ``mode="test"`` and stage 2 by default, and is reset at every episode start, so diffusion action
 chunks are respected (``select_action`` pops one action of the current ``n_action_steps`` chunk per
 step and plans again when it is empty). The metrics and output files are those of
@@ -117,6 +118,8 @@ def evaluate_lerobot(
             kw.pop("object", None)
     if object is not None:
         kw["object"] = object
+    if kw.get("obs_mode") == "state+pointcloud":
+        kw["obs_mode"] = "pointcloud"  # the visual policy never sees the privileged state
     data = resolve_data_dir(data_dir)
     if data is None:
         for s in side.get("sources", []):
