@@ -32,14 +32,17 @@ from pathlib import Path
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 
-def _time_steps(policy, batches, steps: int, warmup: int) -> list[float]:
+def _time_steps(policy, batches, steps: int, warmup: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU (process) seconds per step; with one torch thread the CPU time is what the step
+    costs on an idle core, the wall time also counts the waits for the other sessions' processes."""
     import torch
 
     opt = torch.optim.AdamW(policy.parameters(), lr=1e-4, weight_decay=1e-6)
     policy.train()
-    out = []
+    out, cpu = [], []
     for i in range(warmup + steps):
         b = batches[i % len(batches)]
+        c0 = time.process_time()
         t0 = time.perf_counter()
         loss, _ = policy.forward(b)
         opt.zero_grad(set_to_none=True)
@@ -48,7 +51,8 @@ def _time_steps(policy, batches, steps: int, warmup: int) -> list[float]:
         dt = time.perf_counter() - t0
         if i >= warmup:
             out.append(dt)
-    return out
+            cpu.append(time.process_time() - c0)
+    return out, cpu
 
 
 def main() -> int:
@@ -92,7 +96,7 @@ def main() -> int:
         sampler = WindowSampler(ds, list(cfg.input_features), cfg.n_obs_steps, cfg.horizon)
         rng = np.random.default_rng(0)
         batches = [pre(_to_torch(sampler.sample(rng, a.batch_size))) for _ in range(3)]
-        ours = _time_steps(policy, batches, a.steps, 2)
+        ours, ours_cpu = _time_steps(policy, batches, a.steps, 2)
 
         # Peer: LeRobot's diffusion policy, same UNet and schedule, state + a 60-D environment state.
         pcfg = DiffusionConfig(
@@ -106,33 +110,36 @@ def main() -> int:
         peer = DiffusionPolicy(pcfg)
         pb = [{"observation.state": b["observation.state"], "observation.environment_state": b["observation.state"],
                "action": b["action"], "action_is_pad": b["action_is_pad"]} for b in batches]
-        theirs = _time_steps(peer, pb, a.steps, 2)
+        theirs, theirs_cpu = _time_steps(peer, pb, a.steps, 2)
 
         n_params = sum(p.numel() for p in policy.parameters())
         print(f"train step, batch {a.batch_size}, {a.points} points, {a.policy} ({n_params / 1e6:.1f} M params, "
               f"down_dims {tuple(cfg.down_dims)}): median {statistics.median(ours):.3f} s "
-              f"(min {min(ours):.3f}) over {len(ours)} steps; target <= 0.5 s")
-        print(f"peer lerobot diffusion, state + env_state, same UNet: median {statistics.median(theirs):.3f} s")
+              f"(min {min(ours):.3f}), CPU time {statistics.median(ours_cpu):.3f} s, over {len(ours)} steps; target <= 0.5 s")
+        print(f"peer lerobot diffusion, state + env_state, same UNet: median {statistics.median(theirs):.3f} s, "
+              f"CPU time {statistics.median(theirs_cpu):.3f} s")
 
         # select_action: one episode's worth of calls on real observations.
         policy.eval()
         cols = ds.hf_dataset.with_format("numpy")
-        plans, others = [], []
+        plans, others, plans_cpu = [], [], []
         for rep in range(2):
             policy.reset()
             for k in range(cfg.n_action_steps * 2):
                 obs = {"observation.state": torch.from_numpy(np.asarray(cols["observation.state"][k], dtype=np.float32)),
                        "observation.point_cloud": torch.from_numpy(
                            np.asarray(cols["observation.point_cloud"][k], dtype=np.float32))[None]}
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 with torch.inference_mode():
                     act = post(policy.select_action(pre(obs)))
                 dt = time.perf_counter() - t0
                 (plans if k % cfg.n_action_steps == 0 else others).append(dt)
+                if k % cfg.n_action_steps == 0:
+                    plans_cpu.append(time.process_time() - c0)
         assert tuple(act.shape) == (1, 30)
         per_step = (sum(plans) + sum(others)) / (len(plans) + len(others))
         print(f"select_action: planning call (10 DDIM steps, {cfg.n_action_steps}-action chunk) median "
-              f"{statistics.median(plans) * 1e3:.1f} ms, queued calls {statistics.median(others) * 1e3:.2f} ms, "
+              f"{statistics.median(plans) * 1e3:.1f} ms (CPU time {statistics.median(plans_cpu) * 1e3:.1f} ms), queued calls {statistics.median(others) * 1e3:.2f} ms, "
               f"mean per env step {per_step * 1e3:.1f} ms; target <= 50 ms")
     ratio = statistics.median(theirs) / statistics.median(ours)
     print(f"ratio_vs_lerobot_diffusion_state_only: {ratio:.3f}")

@@ -4,7 +4,7 @@
 ``--policy.type``        policy
 =======================  ==============================================================
 ``vividex_dp3``          DP3 point-cloud encoder + LeRobot's diffusion UNet (DP3 sizes)
-``vividex_dp3_cpu``      the same, UNet sized to train on a CPU
+``vividex_dp3_cpu``      the same, UNet and PointNet sized to train on a CPU
 ``vividex_pointnet_bc``  PointNet behaviour cloning on the same encoder
 =======================  ==============================================================
 

@@ -8,8 +8,9 @@ Two registered types (``lerobot-train --policy.type=NAME``):
     squaredcos_cap_v2, prediction ``sample``, clipped samples; AdamW lr 1e-4, weight decay 1e-6,
     cosine schedule with 500 warm-up steps.
 ``vividex_dp3_cpu``
-    The same with a UNet small enough to train on a CPU: down dims 64/128/256, diffusion-step
-    embedding 64 (benchmarks/lerobot_throughput.py measures it).
+    The same layers, sized to train on a CPU: UNet down dims 64/128/256, diffusion-step embedding
+    64, PointNet widths 32/64/128 (the 64/128/256 PointNet alone cost 0.49 s of CPU per batch of
+    64 x 2 x 512 points here; benchmarks/lerobot_throughput.py, docs/lerobot.md).
 
 Inputs: ``observation.state`` (proprioception, 1-D) and, when the dataset has it,
 ``observation.point_cloud`` (``(N, C)`` float32, C = 3 world xyz or more frame-feature channels).
@@ -114,7 +115,8 @@ class VividexDP3Config(DiffusionConfig):
 @PreTrainedConfig.register_subclass("vividex_dp3_cpu")
 @dataclass
 class VividexDP3CpuConfig(VividexDP3Config):
-    """``vividex_dp3`` with a CPU-sized UNet (down dims 64/128/256, step embedding 64)."""
+    """``vividex_dp3`` sized for a CPU (UNet 64/128/256, step embedding 64, PointNet 32/64/128)."""
 
     down_dims: tuple[int, ...] = (64, 128, 256)
     diffusion_step_embed_dim: int = 64
+    pointnet_dims: tuple[int, ...] = (32, 64, 128)
