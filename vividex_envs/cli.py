@@ -15,6 +15,11 @@ Subcommands::
     vividex render POLICY|reference --out FILE.mp4|FILE.gif [--seed 0] [--data-dir D]
                         [--trajectory NAME] [--object O] [--camera front|left|right] [--size W H]
                         [--mode test|train] [--stage 0|1|2] [--env-kwargs JSON]
+    vividex collect --policy PATH|reference [--policy ...] --episodes N --root DIR --repo-id ID
+                        [--keep success|all] [--push-to-hub] ...          (LeRobot extra)
+    vividex train-visual --dataset DIR --policy vividex_dp3_cpu --steps N --out DIR  (LeRobot extra)
+
+``vividex evaluate`` also takes a LeRobot checkpoint (a train-visual or lerobot-train output).
 
 ``python -m vividex_envs.cli ...`` is the same. ``--data-dir`` defaults to ``$VIVIDEX_DATA``, else
 the built-in default env (no data needed).
@@ -138,6 +143,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stage", type=int, choices=(0, 1, 2), default=2)
     r.add_argument("--env-kwargs", type=_json_dict, default=None, help="extra env kwargs as JSON")
     _add_retarget_parser(sub)
+
+    from vividex_envs.lerobot.cli import add_commands
+
+    add_commands(sub, _positive_int, _nonneg_int, _json_dict)
     return parser
 
 
@@ -234,10 +243,18 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
 
             env_kwargs.update(get_preset(a.preset).env_kwargs())
         env_kwargs.update(a.env_kwargs or {})
-    res = evaluate(
-        a.policy, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir, env_kwargs=env_kwargs, mode=a.mode,
-        stage=a.stage, deterministic=not a.stochastic, trajectory=a.trajectory, object=a.object, out=a.out,
-    )
+    from vividex_envs.lerobot.evaluate import is_lerobot_checkpoint
+
+    if is_lerobot_checkpoint(a.policy):
+        from vividex_envs.lerobot.cli import evaluate_command
+
+        a.env_kwargs = env_kwargs
+        res = evaluate_command(a)
+    else:
+        res = evaluate(
+            a.policy, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir, env_kwargs=env_kwargs, mode=a.mode,
+            stage=a.stage, deterministic=not a.stochastic, trajectory=a.trajectory, object=a.object, out=a.out,
+        )
     print(markdown_table(res))
     t = res["timing"]
     print(
@@ -263,6 +280,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             code = _cmd_retarget(a)
         elif a.command == "render":
             code = _cmd_render(a)
+        elif hasattr(a, "lerobot_func"):
+            try:
+                import lerobot  # noqa: F401
+            except ImportError as err:
+                from vividex_envs.lerobot.cli import lerobot_missing_message
+
+                print(f"vividex {a.command}: error: {lerobot_missing_message(err)}", file=sys.stderr)
+                return 2
+            code = a.lerobot_func(a)
         else:
             code = _cmd_evaluate(a)
     except (FileNotFoundError, FileExistsError, ValueError, UnknownNameError, VividexDataError) as err:
