@@ -153,3 +153,19 @@ def test_vector_env_and_pickle(env_id):
     env = gym.make(env_id).unwrapped
     clone = pickle.loads(pickle.dumps(env))
     np.testing.assert_array_equal(clone.reset(seed=1)[0], env.reset(seed=1)[0])
+
+
+@pytest.mark.parametrize("env_id", ["ViViDex-Pour-v0", "ViViDex-PlaceInside-v0"])
+def test_point_cloud_and_render_modes_on_container_tasks(env_id):
+    import pickle
+
+    env = gym.make(env_id, obs_mode="state+pointcloud", render_mode="rgb_array")
+    obs, _ = env.reset(seed=1)
+    assert obs["state"].shape == (358,) and obs["agent_pos"].shape == (60,)
+    assert obs["point_cloud"].shape == (2048, 3) and obs["point_cloud"].dtype == np.float32
+    assert env.observation_space.contains(obs)
+    frame = env.render()
+    assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8 and frame.std() > 1.0
+    clone = pickle.loads(pickle.dumps(env.unwrapped))
+    again, _ = clone.reset(seed=1)
+    np.testing.assert_array_equal(again["point_cloud"], obs["point_cloud"])

@@ -113,6 +113,11 @@ class PourEnv(_ContainerTaskEnv):
         reward: dict[str, Any] | None = None,
         sim: dict[str, Any] | None = None,
         render_mode: str | None = None,
+        hand_init: str = "zero",
+        obs_mode: str = "state",
+        point_cloud: dict[str, Any] | None = None,
+        render_camera: str | dict[str, Any] | None = None,
+        render_size: tuple[int, int] = (480, 480),
         particle_count: int | None = None,
         particle_radius: float | None = None,
     ) -> None:
@@ -121,7 +126,8 @@ class PourEnv(_ContainerTaskEnv):
         self._init_common(
             opts or None, object=object, trajectory=trajectory, data_dir=data_dir, mode=mode, stage=stage,
             action_mode=action_mode, residual_scale=residual_scale, residual_finger_scale=residual_finger_scale,
-            grasp_squeeze=grasp_squeeze, reward=reward, sim=sim, render_mode=render_mode,
+            grasp_squeeze=grasp_squeeze, reward=reward, sim=sim, render_mode=render_mode, hand_init=hand_init,
+            obs_mode=obs_mode, point_cloud=point_cloud, render_camera=render_camera, render_size=render_size,
         )
 
 
