@@ -25,10 +25,12 @@ python -m pip install -q --upgrade pip
 python -m pip install -q "maturin>=1.7,<2"
 # Runtime and test dependencies (declared in pyproject.toml) and the extension, built in release
 # mode ([tool.maturin] profile) into the source tree (editable install).
-python -m pip install -q -e ".[test]" --no-build-isolation
-# VIVIDEX_LEROBOT=1: also the LeRobot extra and the policy plugin (docs/lerobot.md; ~6 GB, minutes).
+# VIVIDEX_LEROBOT=1 (what .ci/run sets): also the LeRobot extra and the policy plugin
+# (docs/lerobot.md; lerobot pins torch < 2.12, ~6 GB with torch's CUDA wheels, minutes).
 if [ "${VIVIDEX_LEROBOT:-0}" = "1" ]; then
   python -m pip install -q -e ".[test,lerobot]" --no-build-isolation
   python -m pip install -q ./plugins/lerobot_policy_vividex
+else
+  python -m pip install -q -e ".[test]" --no-build-isolation
 fi
 python -c "import vividex_envs, sys; print('vividex_envs', vividex_envs.__version__, vividex_envs.build_profile, sys.version.split()[0])"
