@@ -69,3 +69,28 @@ def test_bad_arguments(tmp_path):
     train(tiny(eval_episodes=0), total_steps=32, out_dir=tmp_path / "y", progress=False, verbose=False)
     with pytest.raises(FileExistsError, match="resume"):
         train(tiny(), total_steps=32, out_dir=tmp_path / "y", verbose=False)
+
+
+def test_export_policy_keeps_the_network_and_drops_optimizer_moments(tmp_path):
+    from stable_baselines3 import PPO
+
+    from vividex_envs.cli import main
+    from vividex_envs.rl.evaluate import load_policy_metadata
+
+    out = tmp_path / "run"
+    train(tiny(eval_episodes=0), total_steps=64, out_dir=out, seed=1, progress=False, verbose=False)
+    dest = tmp_path / "policies" / "relocate" / "builtin.zip"
+    assert main(["export-policy", str(out / "last.zip"), "--out", str(dest)]) == 0
+    assert dest.stat().st_size < 0.6 * (out / "last.zip").stat().st_size
+    meta = json.loads(dest.with_suffix(".json").read_text())
+    assert meta["env_id"] == "ViViDex-Relocate-v0" and meta["env_kwargs"]["action_mode"] == "residual"
+    assert "data_dir" not in meta["env_kwargs"] and "mode" not in meta["env_kwargs"]
+    assert load_policy_metadata(dest)["env_kwargs"]["grasp_squeeze"] == 1.0
+    a, b = PPO.load(out / "last.zip", device="cpu"), PPO.load(dest, device="cpu")
+    obs = np.random.default_rng(0).normal(size=(4, 346)).astype(np.float32)
+    np.testing.assert_array_equal(a.predict(obs, deterministic=True)[0], b.predict(obs, deterministic=True)[0])
+    assert main(["export-policy", str(tmp_path / "nothing.zip"), "--out", str(dest)]) == 2
+    from vividex_envs.rl.export import export_policy
+
+    with pytest.raises(FileNotFoundError, match="nothing.zip"):
+        export_policy(tmp_path / "nothing.zip", dest)

@@ -147,6 +147,13 @@ def build_parser() -> argparse.ArgumentParser:
     from vividex_envs.lerobot.cli import add_commands
 
     add_commands(sub, _positive_int, _nonneg_int, _json_dict)
+    x = sub.add_parser(
+        "export-policy", help="copy a trained state policy (zip + gym.make kwargs json) for policies/",
+        description="Write DEST.zip (SB3 PPO, optimizer moments dropped) and DEST.json (gym.make keyword "
+                    "arguments minus data_dir/mode, env id, preset, seed, steps, stage).",
+    )
+    x.add_argument("policy", help="policy .zip (with its .json sidecar) or run directory (its best.zip)")
+    x.add_argument("--out", required=True, help="destination .zip, e.g. policies/relocate/<sequence>.zip")
     return parser
 
 
@@ -276,6 +283,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if a.command == "train-state":
             code = _cmd_train(a)
+        elif a.command == "export-policy":
+            from vividex_envs.rl.export import export_policy
+
+            dest = export_policy(a.policy, a.out)
+            print(f"wrote {dest} and {dest.with_suffix('.json')}")
+            code = 0
         elif a.command == "retarget":
             code = _cmd_retarget(a)
         elif a.command == "render":
