@@ -26,7 +26,7 @@ pub const UR5_ALLEGRO_JPOS_BODIES: [&str; 5] = [
 /// * `"adroit"`: the upstream hand from `data_dir`, else gymnasium-robotics' `adroit_relocate.xml`
 ///   (`gym_adroit_xml`) patched (the same loader as the environments).
 /// * `"ur5_allegro"`: [`crate::model::ur5_allegro::load`] (`<data_dir>/robots/ur5_allegro/ur5_allegro.urdf`,
-///   or the built-in description without a data dir).
+///   the data dir is needed: without it this is a `FileNotFoundError`).
 pub fn load(name: &str, data_dir: Option<&Path>, gym_adroit_xml: Option<&Path>) -> Result<Robot> {
     match name {
         "adroit" => load_robot(data_dir, gym_adroit_xml),
