@@ -35,7 +35,8 @@ def test_tiny_run_normalises_observations_and_resumes(tmp_path):
     assert mean.shape == (346,) and np.all(std >= 1e-2)
     assert np.abs(mean).max() > 0.05 and std.max() > 0.5  # measured, not the identity placeholder
     side = json.loads((out / "last.json").read_text())
-    assert side["env_kwargs"]["hand_init"] == "zero" and side["env_kwargs"]["grasp_squeeze"] == 1.0
+    assert side["env_kwargs"]["hand_init"] == "reference" and side["env_kwargs"]["grasp_squeeze"] == 1.0
+    assert side["env_kwargs"]["reward"] == {"gate_hand_term": False}
     # Resume continues the step count with the stored normaliser untouched.
     s2 = train("fast", total_steps=128, out_dir=out, resume=True, progress=False, verbose=False)
     assert s2["num_timesteps"] >= 128

@@ -217,7 +217,11 @@ FAST = Preset(
     # 2 cores: ~1100 vs ~540 steps/s). Grasps still hold: vividex_envs.grasp_check on the tomato soup
     # can lifts 10.2 cm with 1.5 mm slip and 0.95 mm penetration (default sim: 10.0 cm, 1.6 mm, 0.96 mm).
     sim={"timestep": 0.005, "substeps": 5},
-    reward=None,
+    # Ours (docs/results.md, session 2): start the hand at the pre-grasp window's first frame, and
+    # apply the fingertip term of the manipulation reward whatever the object error (the paper's
+    # Eq. 3; upstream's code gates it to 1 cm): run D, the first run that lifts and carries.
+    hand_init="reference",
+    reward={"gate_hand_term": False},
     # 16 envs fit 2 cores well (the Rust batch steps them on 2 rayon threads; more envs just lengthen
     # each vec step).
     n_envs=16,
