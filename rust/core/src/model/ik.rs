@@ -7,7 +7,8 @@
 //! `w` the angular velocity.
 
 use super::mjcf::JointKind;
-use super::robot::{body_local, joint_motion, Robot};
+use super::jacobian::{ancestor_joints, joint_frames};
+use super::robot::Robot;
 use rapier3d::na::{DMatrix, DVector, Isometry3, Matrix6, UnitQuaternion, Vector3, Vector6};
 use std::ops::Range;
 
@@ -16,55 +17,23 @@ pub const DLS_LAMBDA: f64 = 0.05;
 /// Joint velocity clip of the arm (rad/s). Spec section 3 ([SP]).
 pub const MAX_JOINT_SPEED: f64 = std::f64::consts::PI;
 
-/// Kind, world axis and world anchor of one joint.
-type JointFrame = (JointKind, Vector3<f64>, Vector3<f64>);
-
-/// World axis and anchor of every joint at `q` (qpos order), and every body pose.
-fn joint_frames(robot: &Robot, q: &[f64]) -> (Vec<JointFrame>, Vec<Isometry3<f64>>) {
-    let mut poses: Vec<Isometry3<f64>> = Vec::with_capacity(robot.bodies.len());
-    let mut frames = Vec::with_capacity(robot.dof());
-    let mut qi = 0;
-    for b in &robot.bodies {
-        let parent = match b.parent {
-            Some(p) => poses[p],
-            None => robot.base,
-        };
-        let mut pose = parent * body_local(b);
-        for j in &b.joints {
-            let axis = pose.rotation * j.axis;
-            let anchor = pose * rapier3d::na::Point3::from(j.pos);
-            frames.push((j.kind, axis, anchor.coords));
-            pose *= joint_motion(j, q.get(qi).copied().unwrap_or(0.0));
-            qi += 1;
-        }
-        poses.push(pose);
-    }
-    (frames, poses)
-}
-
-/// Geometric Jacobian (6 x joints.len(), rows v then w) of body `body` for the joints `joints`.
+/// Geometric Jacobian (6 x joints.len(), rows v then w) of body `body` for the joints `joints`,
+/// from the joint frames of [`super::jacobian`] (the retargeting's positional Jacobian).
 pub fn jacobian(robot: &Robot, q: &[f64], body: usize, joints: Range<usize>) -> DMatrix<f64> {
-    let (frames, poses) = joint_frames(robot, q);
-    let p = poses[body].translation.vector;
-    // Which joints move the body: those of its ancestors (and itself).
+    let frames = joint_frames(robot, q);
+    let p = frames.poses[body].translation.vector;
     let mut moves = vec![false; robot.dof()];
-    let mut b = Some(body);
-    while let Some(i) = b {
-        for (qi, (bi, _)) in robot.joints.iter().enumerate() {
-            if *bi == i {
-                moves[qi] = true;
-            }
-        }
-        b = robot.bodies[i].parent;
+    for &qi in &ancestor_joints(robot)[body] {
+        moves[qi] = true;
     }
     let mut jac = DMatrix::zeros(6, joints.len());
     for (c, qi) in joints.enumerate() {
         if !moves[qi] {
             continue;
         }
-        let (kind, axis, anchor) = frames[qi];
-        let (lin, ang) = match kind {
-            JointKind::Hinge => (axis.cross(&(p - anchor)), axis),
+        let (axis, pivot) = (frames.axes[qi], frames.pivots[qi]);
+        let (lin, ang) = match robot.joints[qi].1.kind {
+            JointKind::Hinge => (axis.cross(&(p - pivot)), axis),
             JointKind::Slide => (axis, Vector3::zeros()),
         };
         for k in 0..3 {
