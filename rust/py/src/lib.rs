@@ -281,11 +281,7 @@ impl TaskEnv {
     /// `"state"`, `"pointcloud"` or `"state+pointcloud"`.
     #[getter]
     fn obs_mode(&self) -> &'static str {
-        match self.obs_mode {
-            ObsMode::State => "state",
-            ObsMode::PointCloud => "pointcloud",
-            ObsMode::StatePointCloud => "state+pointcloud",
-        }
+        self.obs_mode.name()
     }
 
     /// (num_points, channels) of `point_cloud` observations (None in state mode).
@@ -625,11 +621,7 @@ impl BatchEnv {
     /// `"state"`, `"pointcloud"` or `"state+pointcloud"`.
     #[getter]
     fn obs_mode(&self) -> &'static str {
-        match self.obs_mode {
-            ObsMode::State => "state",
-            ObsMode::PointCloud => "pointcloud",
-            ObsMode::StatePointCloud => "state+pointcloud",
-        }
+        self.obs_mode.name()
     }
 
     /// (num_points, channels) of `point_cloud` observations (None in state mode).

@@ -411,13 +411,21 @@ pub enum ObsMode {
 }
 
 impl ObsMode {
+    /// The user-facing names, in the order of the variants.
+    pub const NAMES: [&'static str; 3] = ["state", "pointcloud", "state+pointcloud"];
+
     pub fn parse(name: &str) -> Result<Self> {
         match name {
             "state" => Ok(Self::State),
             "pointcloud" => Ok(Self::PointCloud),
             "state+pointcloud" => Ok(Self::StatePointCloud),
-            other => Err(VividexError::unknown("obs_mode", other, &["state", "pointcloud", "state+pointcloud"])),
+            other => Err(VividexError::unknown("obs_mode", other, &Self::NAMES)),
         }
+    }
+
+    /// The name [`ObsMode::parse`] accepts for this mode.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
     }
 
     pub fn has_state(self) -> bool {
