@@ -10,9 +10,11 @@ hits every figure alike)
 * **ours**: ``TaskEnv(obs_mode="pointcloud").point_cloud_observation()`` on a second env stepped with
   the same actions (same states), timed right after that env's own step: three 256 x 256 upstream cameras rasterised in Rust, fused,
   cropped, N = 2048 points sampled uniformly (upstream), world frame. Also N = 512 by farthest-point
-  sampling (DP3) and N = 2048 with all 24 channels, on the same states.
+  sampling (DP3), N = 2048 with all 24 channels, and N = 2048 on the undecimated meshes
+  (``mesh_error = 0``; the default decimates the object and hand meshes within 0.5 mm), on the
+  same states.
 * **Open3D peer**: ``open3d.t.geometry.RaycastingScene`` on the same triangle meshes at the same poses
-  (``depth_meshes()``: the object's visual mesh and the hand's meshes as our cameras see them), the
+  (``depth_meshes()``: the meshes as our cameras see them, decimated within ``mesh_error``), the
   same three pinhole cameras (``point_cloud_cameras()``): build the scene, cast 3 x 65 536 rays,
   unproject the hits, crop z > 1.2 mm, sample 2048 uniformly. Timed whole (the meshes move every
   step, so the BVH is rebuilt) and cast-only; ``nthreads`` = ``--o3d-threads`` (default 1, like ours).
@@ -137,7 +139,8 @@ def main() -> None:
     ours = task(args.data, args.sequence, "pointcloud")  # upstream: 3 x 256^2, 2048 uniform, world
     fps = task(args.data, args.sequence, "pointcloud", {"num_points": 512, "sampling": "fps"})
     allc = task(args.data, args.sequence, "pointcloud", {"frame": "all"})
-    envs = [state, ours, fps, allc]
+    exact = task(args.data, args.sequence, "pointcloud", {"mesh_error": 0.0})  # undecimated meshes
+    envs = [state, ours, fps, allc, exact]
     for e in envs:
         e.reset(0)
     actions = state.reference_actions()
@@ -151,7 +154,7 @@ def main() -> None:
 
     rows: dict[str, list[float]] = {k: [] for k in (
         "control step", "ours 3 cams N=2048 uniform", "ours N=512 fps", "ours N=2048 all (24 ch)",
-        "open3d build+cast+fuse", "open3d cast only")}
+        "ours exact meshes (mesh_error 0)", "open3d build+cast+fuse", "open3d cast only")}
     agree, only_one, both = 0, 0, 0
     load = BackgroundLoad().start()
     n = min(args.steps + 3, len(actions))
@@ -165,6 +168,8 @@ def main() -> None:
         f = ms(fps.point_cloud_observation)
         allc.step(a)
         c = ms(allc.point_cloud_observation)
+        exact.step(a)
+        x = ms(exact.point_cloud_observation)
         if peer is not None:
             meshes = ours.depth_meshes()
             p_all = ms(lambda: peer.observe(meshes))
@@ -182,7 +187,7 @@ def main() -> None:
             p_all = p_cast = float("nan")
         if t < 3:
             continue
-        for k, v in zip(rows, (step_ms, o, f, c, p_all, p_cast)):
+        for k, v in zip(rows, (step_ms, o, f, c, x, p_all, p_cast)):
             rows[k].append(v)
     other = load.stop()
 

@@ -118,9 +118,13 @@ def test_target_and_hand_channels_are_the_frames_of_the_spec():
         np.testing.assert_allclose(np.linalg.norm(q[0] - q[1:], axis=1), d_world, atol=1e-4)
 
 
-def test_object_points_lie_on_its_visual_mesh(data_dir):
+@pytest.mark.parametrize("mesh_error, bound", [(None, 0.001), (0.0, 0.0001)])
+def test_object_points_lie_on_its_visual_mesh(data_dir, mesh_error, bound):
+    """Points lie on the exact scan: the default decimation (mesh_error 0.5 mm) keeps them within
+    1 mm of it (0.65 mm measured), and without decimation they lie on its triangles (float32 round-off)."""
     seq = PROTOCOL1["006_mustard_bottle"]
-    env = make("pointcloud", {"num_points": 2048}, data_dir=data_dir, trajectory=traj_path(data_dir, seq), stage=2)
+    opts = {"num_points": 2048} if mesh_error is None else {"num_points": 2048, "mesh_error": mesh_error}
+    env = make("pointcloud", opts, data_dir=data_dir, trajectory=traj_path(data_dir, seq), stage=2)
     _, info = env.reset(seed=4)
     pts, src = env.fused_point_cloud()
     obj = pts[src == 0].astype(np.float64)
@@ -132,7 +136,8 @@ def test_object_points_lie_on_its_visual_mesh(data_dir):
     a, b, c = a[keep], b[keep], c[keep]
     sample = obj[np.random.default_rng(0).choice(len(obj), 150, replace=False)]
     dist = np.concatenate([point_triangle_distance(s, a, b, c).min(1) for s in np.array_split(sample, 15)])
-    assert dist.max() < 0.002, f"max distance to the mesh {dist.max() * 1e3:.2f} mm"
+    print(f"mesh_error {mesh_error}: max distance to the exact mesh {dist.max() * 1e3:.3f} mm")
+    assert dist.max() < bound, f"max distance to the mesh {dist.max() * 1e3:.3f} mm"
     assert (env.point_cloud_sources() == 0).sum() > 100
 
 

@@ -248,7 +248,9 @@ class RelocateEnv(gym.Env):
     | `crop_z_min` | 0.0012 | points at or below this height (m) are dropped (the table) |
     | `crop_box` | None | ((xmin, ymin, zmin), (xmax, ymax, zmax)) world box points must lie in |
     | `hand_geometry` | `"visual"` | `"visual"` (upstream's visual meshes) or `"collision"` (the physics shapes) |
-    | `hand_mesh_cell` | 0.003 | vertex-clustering cell (m) that simplifies the hand meshes for depth (0: exact) |
+    | `hand_mesh_cell` | 0.0 | vertex-clustering cell (m) applied to the hand meshes before decimation (0: none) |
+    | `mesh_error` | 0.0005 | surface deviation (m) within which the object and hand meshes are decimated for depth (0: exact meshes) |
+    | `parallel_cameras` | False | render the cameras on rayon threads (helps a single env on an idle machine) |
 
     Sampling and depth noise are seeded by `reset(seed=...)`.
 

@@ -39,6 +39,14 @@ fn main() {
     }
     let n = 51;
     let goal = Vector3::zeros();
+    for (cell, err, par) in [(0.003, 0.0, false), (0.003, 0.00025, false), (0.0, 0.00025, false), (0.0, 0.0005, true), (0.0, 0.0005, false)] {
+        let cfg = PointCloudConfig { hand_mesh_cell: cell, mesh_error: err, parallel_cameras: par, ..PointCloudConfig::default() };
+        let mut ob = PointCloudObserver::new(cfg, &scene, 0).unwrap();
+        let tris = |l: Label| -> usize { ob.geometry.parts.iter().filter(|p| p.label == l).map(|p| p.mesh.triangles.len()).sum() };
+        let (to, th) = (tris(Label::Object), tris(Label::Hand));
+        let ms = median_ms(n, || { ob.observe(&scene, &goal); });
+        println!("hand cell {cell} mesh_error {err} parallel {par}: object {to} + hand {th} triangles, observe {ms:.3} ms");
+    }
     println!("observe: {:.3} ms", median_ms(n, || { o.observe(&scene, &goal); }));
     let g = o.geometry.clone();
     let poses = g.poses(&scene);

@@ -14,9 +14,9 @@ use vividex_core::VividexError;
 use crate::to_py;
 
 /// Keys accepted by `point_cloud={...}`.
-pub const POINT_CLOUD_KEYS: [&str; 11] = [
+pub const POINT_CLOUD_KEYS: [&str; 13] = [
     "num_points", "sampling", "frame", "depth_noise", "cameras", "resolution", "fovy", "crop_z_min", "crop_box",
-    "hand_geometry", "hand_mesh_cell",
+    "hand_geometry", "hand_mesh_cell", "mesh_error", "parallel_cameras",
 ];
 
 fn value_error(key: &str, e: PyErr) -> PyErr {
@@ -94,6 +94,8 @@ pub fn point_cloud_config(d: Option<&Bound<'_, PyDict>>) -> PyResult<PointCloudC
             }
             "hand_geometry" => c.hand = HandGeometry::parse(&v.extract::<String>()?).map_err(to_py)?,
             "hand_mesh_cell" => c.hand_mesh_cell = v.extract().map_err(|e| value_error(&key, e))?,
+            "mesh_error" => c.mesh_error = v.extract().map_err(|e| value_error(&key, e))?,
+            "parallel_cameras" => c.parallel_cameras = v.extract().map_err(|e| value_error(&key, e))?,
             "resolution" | "fovy" | "cameras" => {}
             other => return Err(to_py(VividexError::unknown("point_cloud option", other, &POINT_CLOUD_KEYS))),
         }

@@ -120,8 +120,9 @@ pub struct SceneGeometry {
 impl SceneGeometry {
     /// Collects the meshes of `scene`.
     /// `hand_cell` (m) simplifies the hand meshes by vertex clustering ([`TriMesh::simplified`];
-    /// 0 keeps them exact); the object's mesh is always exact.
-    pub fn from_scene(scene: &Scene, hand: HandGeometry, hand_cell: f64) -> Result<Self> {
+    /// 0 keeps them exact); `mesh_error` (m) then decimates the object's visual mesh and the hand
+    /// meshes within that surface deviation ([`TriMesh::decimated`]; 0 keeps them exact).
+    pub fn from_scene(scene: &Scene, hand: HandGeometry, hand_cell: f64, mesh_error: f64) -> Result<Self> {
         let mut parts = vec![];
         // Object.
         let mut object_visual_mesh = false;
@@ -131,6 +132,7 @@ impl SceneGeometry {
             match visual {
                 Some(Ok(mesh)) => {
                     object_visual_mesh = true;
+                    let mesh = mesh.decimated(mesh_error).0;
                     parts.push(part(&format!("{}:visual", o.spec.id), mesh, Attachment::Object, Label::Object, colour));
                 }
                 Some(Err(e)) => return Err(e),
@@ -145,14 +147,14 @@ impl SceneGeometry {
         // Hand.
         let mut used = hand;
         let hand_parts = match hand {
-            HandGeometry::Visual => match hand_parts(scene, HandGeometry::Visual, hand_cell) {
+            HandGeometry::Visual => match hand_parts(scene, HandGeometry::Visual, hand_cell, mesh_error) {
                 Ok(p) if !p.is_empty() => p,
                 _ => {
                     used = HandGeometry::Collision;
-                    hand_parts(scene, HandGeometry::Collision, hand_cell)?
+                    hand_parts(scene, HandGeometry::Collision, hand_cell, mesh_error)?
                 }
             },
-            HandGeometry::Collision => hand_parts(scene, HandGeometry::Collision, hand_cell)?,
+            HandGeometry::Collision => hand_parts(scene, HandGeometry::Collision, hand_cell, mesh_error)?,
         };
         parts.extend(hand_parts);
         // Table ([MJ] table.xml: box 0.9 x 0.9 x 0.05, top at z = 0).
@@ -197,6 +199,14 @@ impl SceneGeometry {
         self.tri_offset.partition_point(|&o| o <= t) - 1
     }
 
+    /// Number of object triangles: the object's parts come first, so triangle `t` is the
+    /// object's exactly when `t < object_triangles()`.
+    pub fn object_triangles(&self) -> u32 {
+        let n = self.parts.iter().take_while(|p| p.label == Label::Object).count();
+        debug_assert!(self.parts[n..].iter().all(|p| p.label != Label::Object));
+        self.tri_offset[n]
+    }
+
     /// Total number of triangles.
     pub fn triangle_count(&self) -> usize {
         *self.tri_offset.last().unwrap() as usize
@@ -207,7 +217,7 @@ fn part(name: &str, mesh: TriMesh, attach: Attachment, label: Label, colour: [f3
     Part { name: name.to_string(), mesh: Arc::new(mesh), attach, local: Isometry3::identity(), label, colour }
 }
 
-fn hand_parts(scene: &Scene, which: HandGeometry, cell: f64) -> Result<Vec<Part>> {
+fn hand_parts(scene: &Scene, which: HandGeometry, cell: f64, mesh_error: f64) -> Result<Vec<Part>> {
     let mut out = vec![];
     for (bi, body) in scene.robot.bodies.iter().enumerate() {
         for g in &body.geoms {
@@ -222,6 +232,7 @@ fn hand_parts(scene: &Scene, which: HandGeometry, cell: f64) -> Result<Vec<Part>
             }
             let Some(mesh) = tessellate_geom(&g.shape)? else { continue };
             let mesh = if cell > 0.0 && mesh.triangles.len() > 64 { mesh.simplified(cell) } else { mesh };
+            let mesh = mesh.decimated(mesh_error).0;
             let mut p = part(&g.name, mesh, Attachment::RobotBody(bi), Label::Hand, HAND_COLOUR);
             p.local = Isometry3::from_parts(Translation3::from(g.pos), g.quat);
             out.push(p);

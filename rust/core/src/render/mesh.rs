@@ -145,6 +145,63 @@ impl TriMesh {
         m
     }
 
+    /// Quadric-error decimation (meshoptimizer's `simplify`, absolute error): collapses edges
+    /// while the surface moves by at most about `max_error` (m), keeping the topology and the
+    /// winding. The YCB scans are tessellated far finer than a depth pixel (16 382 triangles for
+    /// the mustard bottle, ~2 mm edges, against a 3.6 mm pixel footprint 1.1 m away), so a
+    /// sub-millimetre tolerance removes most of their triangles. `max_error <= 0` returns the
+    /// mesh unchanged. Returns the mesh and meshoptimizer's estimate of the error it reached (m).
+    pub fn decimated(&self, max_error: f64) -> (TriMesh, f64) {
+        if !(max_error > 0.0) || self.triangles.len() < 64 {
+            return (self.clone(), 0.0);
+        }
+        let indices: Vec<u32> = self.triangles.iter().flatten().copied().collect();
+        let positions: Vec<[f32; 3]> = self.vertices.iter().map(|v| [v.x, v.y, v.z]).collect();
+        let bytes = meshopt::typed_to_bytes(&positions);
+        let Ok(adapter) =
+            meshopt::VertexDataAdapter::new(bytes, std::mem::size_of::<[f32; 3]>(), 0)
+        else {
+            return (self.clone(), 0.0);
+        };
+        let mut reached = 0.0f32;
+        let kept = meshopt::simplify(
+            &indices,
+            &adapter,
+            0,
+            max_error as f32,
+            meshopt::SimplifyOptions::ErrorAbsolute,
+            Some(&mut reached),
+        );
+        // Compact the vertex buffer to the vertices still referenced.
+        let mut remap = vec![u32::MAX; self.vertices.len()];
+        let mut vertices = vec![];
+        let triangles: Vec<[u32; 3]> = kept
+            .chunks_exact(3)
+            .map(|t| {
+                let mut out = [0u32; 3];
+                for k in 0..3 {
+                    let i = t[k] as usize;
+                    if remap[i] == u32::MAX {
+                        remap[i] = vertices.len() as u32;
+                        vertices.push(self.vertices[i]);
+                    }
+                    out[k] = remap[i];
+                }
+                out
+            })
+            .collect();
+        let mut m = TriMesh {
+            vertices,
+            triangles,
+            closed: false,
+            oriented: false,
+        };
+        m.update_topology();
+        m.oriented = self.oriented;
+        m.sort_by_normal();
+        (m, reached as f64)
+    }
+
     /// Signed enclosed volume (positive when triangles wind counter-clockwise seen from outside).
     pub fn signed_volume(&self) -> f64 {
         self.triangles
@@ -353,5 +410,61 @@ mod tests {
         std::fs::write(&p, "v 0 0 0\nf 1 2 3\n").unwrap();
         let e = read_obj(&p).unwrap_err().to_string();
         assert!(e.contains("quad.obj") && e.contains("out of range"), "{e}");
+    }
+
+    #[test]
+    fn decimation_stays_within_its_error_and_keeps_the_winding() {
+        // A finely tessellated sphere (r = 5 cm): 96 x 48 quads.
+        let (r, nu, nv) = (0.05f32, 96u32, 48u32);
+        let mut v = vec![Point3::new(0.0, 0.0, r), Point3::new(0.0, 0.0, -r)];
+        for j in 1..nv {
+            let th = std::f32::consts::PI * j as f32 / nv as f32;
+            for i in 0..nu {
+                let ph = 2.0 * std::f32::consts::PI * i as f32 / nu as f32;
+                v.push(Point3::new(
+                    r * th.sin() * ph.cos(),
+                    r * th.sin() * ph.sin(),
+                    r * th.cos(),
+                ));
+            }
+        }
+        let ring = |j: u32, i: u32| 2 + (j - 1) * nu + (i % nu);
+        let mut t = vec![];
+        for i in 0..nu {
+            t.push([0, ring(1, i), ring(1, i + 1)]);
+            t.push([1, ring(nv - 1, i + 1), ring(nv - 1, i)]);
+            for j in 1..nv - 1 {
+                t.push([ring(j, i), ring(j + 1, i), ring(j + 1, i + 1)]);
+                t.push([ring(j, i), ring(j + 1, i + 1), ring(j, i + 1)]);
+            }
+        }
+        let m = TriMesh::new(v, t);
+        assert!(m.closed && m.oriented);
+        let (d, reached) = m.decimated(0.0005);
+        assert!(
+            d.triangles.len() * 4 < m.triangles.len(),
+            "{} -> {}",
+            m.triangles.len(),
+            d.triangles.len()
+        );
+        assert!(reached <= 0.0005 + 1e-6, "{reached}");
+        // Every kept vertex is an original one (on the sphere); the faces' centroids stay close.
+        for tri in &d.triangles {
+            let c = (d.vertices[tri[0] as usize].coords
+                + d.vertices[tri[1] as usize].coords
+                + d.vertices[tri[2] as usize].coords)
+                / 3.0;
+            assert!(
+                (r - c.norm()) < 0.0015,
+                "centroid {} mm inside",
+                (r - c.norm()) * 1e3
+            );
+        }
+        let (v0, v1) = (m.signed_volume(), d.signed_volume());
+        assert!(
+            v1 > 0.0 && (v0 - v1).abs() / v0 < 0.03,
+            "volume {v0} -> {v1}"
+        );
+        assert_eq!(m.decimated(0.0).0.triangles.len(), m.triangles.len());
     }
 }

@@ -19,11 +19,12 @@
 
 use super::camera::{upstream_cameras, Camera};
 use super::geometry::{HandGeometry, Label, SceneGeometry};
-use super::raster::{unproject, Frame, Rasterizer, NO_TRIANGLE};
+use super::raster::{Frame, Rasterizer, NO_TRIANGLE};
 use crate::error::{Result, VividexError};
 use crate::model::adroit::JPOS_BODIES;
 use crate::sim::Scene;
 use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::na::{Isometry3, Point3, Vector3};
 use std::sync::Arc;
@@ -106,14 +107,22 @@ pub struct PointCloudConfig {
     /// Optional world box (min, max) that points must lie in.
     pub crop_box: Option<([f64; 3], [f64; 3])>,
     pub hand: HandGeometry,
-    /// Grid cell (m) of the vertex clustering that simplifies the hand meshes for the depth
-    /// cameras (0: exact). Default 3 mm, below the 3.6 mm footprint of a pixel 1.1 m away, so
-    /// the depth images barely change while the hand's 28 000 triangles shrink several-fold.
+    /// Grid cell (m) of a vertex clustering applied to the hand meshes before the decimation
+    /// (0: none, the default since the decimation below is both coarser and more accurate).
     pub hand_mesh_cell: f64,
+    /// Surface deviation (m) within which the object's visual mesh and the hand meshes are
+    /// decimated for the depth cameras ([`TriMesh::decimated`](super::mesh::TriMesh::decimated);
+    /// 0: exact). Default 0.5 mm, a seventh of a pixel's footprint 1.1 m away.
+    pub mesh_error: f64,
+    /// Render the cameras in parallel (rayon). Off by default: a vector env already steps its
+    /// envs in parallel, and on a loaded machine the extra threads only wait for cores.
+    pub parallel_cameras: bool,
 }
 
 /// Default hand mesh simplification of the depth cameras (m).
-pub const HAND_MESH_CELL: f64 = 0.003;
+pub const HAND_MESH_CELL: f64 = 0.0;
+/// Default decimation tolerance of the depth cameras' meshes (m).
+pub const MESH_ERROR: f64 = 0.0005;
 
 impl Default for PointCloudConfig {
     fn default() -> Self {
@@ -127,6 +136,8 @@ impl Default for PointCloudConfig {
             crop_box: None,
             hand: HandGeometry::Visual,
             hand_mesh_cell: HAND_MESH_CELL,
+            mesh_error: MESH_ERROR,
+            parallel_cameras: false,
         }
     }
 }
@@ -148,6 +159,9 @@ impl PointCloudConfig {
         if !(self.hand_mesh_cell >= 0.0 && self.hand_mesh_cell <= 0.02) {
             return Err(VividexError::Value(format!("hand_mesh_cell must lie in [0, 0.02] m, got {}", self.hand_mesh_cell)));
         }
+        if !(self.mesh_error >= 0.0 && self.mesh_error <= 0.01) {
+            return Err(VividexError::Value(format!("mesh_error must lie in [0, 0.01] m, got {}", self.mesh_error)));
+        }
         if !self.crop_z_min.is_finite() {
             return Err(VividexError::Value(format!("crop_z_min must be finite, got {}", self.crop_z_min)));
         }
@@ -168,8 +182,11 @@ pub struct PointCloudObserver {
     pub config: PointCloudConfig,
     pub geometry: Arc<SceneGeometry>,
     frame_bodies: [usize; 6],
-    raster: Rasterizer,
+    /// One rasteriser, frame and list of unprojected points per camera (the cameras may render
+    /// in parallel, `parallel_cameras`; inside a vector env's pool the work stays on its threads).
+    rasters: Vec<Rasterizer>,
     frames: Vec<Frame>,
+    camera_points: Vec<(Vec<Point3<f32>>, Vec<PointSource>)>,
     rng: ChaCha8Rng,
     fused: Vec<Point3<f32>>,
     sources: Vec<PointSource>,
@@ -181,7 +198,7 @@ impl PointCloudObserver {
     /// An observer for `scene`'s geometry (build the geometry once and share it between copies
     /// of the same task with [`Self::with_geometry`]).
     pub fn new(config: PointCloudConfig, scene: &Scene, seed: u64) -> Result<Self> {
-        let geometry = Arc::new(SceneGeometry::from_scene(scene, config.hand, config.hand_mesh_cell)?);
+        let geometry = Arc::new(SceneGeometry::from_scene(scene, config.hand, config.hand_mesh_cell, config.mesh_error)?);
         Self::with_geometry(config, geometry, scene, seed)
     }
 
@@ -192,11 +209,14 @@ impl PointCloudObserver {
             frame_bodies[k] = scene.robot.body_index(n).ok_or_else(|| VividexError::Value(format!("robot has no body '{n}' (hand frame)")))?;
         }
         let frames = config.cameras.iter().map(|_| Frame::default()).collect();
+        let rasters = config.cameras.iter().map(|_| Rasterizer::default()).collect();
+        let camera_points = config.cameras.iter().map(|_| (vec![], vec![])).collect();
         Ok(PointCloudObserver {
             config,
             geometry,
             frame_bodies,
-            raster: Rasterizer::default(),
+            rasters,
+            camera_points,
             frames,
             rng: ChaCha8Rng::seed_from_u64(seed ^ SEED_SALT),
             fused: vec![],
@@ -221,32 +241,52 @@ impl PointCloudObserver {
         self.valid
     }
 
-    /// Renders every camera and fuses the cropped world points (before sampling).
+    /// Renders every camera and fuses the cropped world points (before sampling), in camera
+    /// order (in parallel with `parallel_cameras`); the result does not depend on the number of
+    /// threads (depth noise uses one generator per camera, seeded from the observer's).
     pub fn fuse(&mut self, scene: &Scene) -> (&[Point3<f32>], &[PointSource]) {
         let poses = self.geometry.poses(scene);
-        self.fused.clear();
-        self.sources.clear();
         let noise = self.config.depth_noise_std as f32;
+        let noise_seeds: Vec<u64> = self.config.cameras.iter().map(|_| if noise > 0.0 { self.rng.gen() } else { 0 }).collect();
         let z_min = self.config.crop_z_min as f32;
         let crop_box = self.config.crop_box.map(|(lo, hi)| (Point3::from(lo).cast::<f32>(), Point3::from(hi).cast::<f32>()));
-        for (ci, cam) in self.config.cameras.iter().enumerate() {
-            let frame = &mut self.frames[ci];
+        let geometry = &*self.geometry;
+        let object_triangles = geometry.object_triangles();
+        let cameras = &self.config.cameras;
+        let render_camera = |ci: usize, frame: &mut Frame, raster: &mut Rasterizer, points: &mut Vec<Point3<f32>>, sources: &mut Vec<PointSource>| {
+            let cam = &cameras[ci];
+            points.clear();
+            sources.clear();
             frame.clear(cam.width, cam.height);
-            self.raster.draw(cam, &self.geometry, &poses, |p| matches!(p.label, Label::Object | Label::Hand), frame);
+            raster.draw(cam, geometry, &poses, |p| matches!(p.label, Label::Object | Label::Hand), frame);
+            let Some((x0, x1, y0, y1)) = frame.dirty else { return };
+            // p = origin + d * (dir0 + u du + v dv): `raster::unproject` and the camera pose
+            // folded into one ray direction per pixel (a camera looks along its -z, +y up).
             let to_world: Isometry3<f32> = cam.pose.cast();
-            let Some((x0, x1, y0, y1)) = frame.dirty else { continue };
+            let rot = to_world.rotation.to_rotation_matrix();
+            let (ex, ey, ez) = (rot.matrix().column(0).into_owned(), rot.matrix().column(1).into_owned(), rot.matrix().column(2).into_owned());
+            let inv_f = 1.0 / cam.focal_px() as f32;
+            let (cx, cy) = cam.principal_point();
+            let (cx, cy) = (cx as f32, cy as f32);
+            let du = ex * inv_f;
+            let dv = -ey * inv_f;
+            let dir0 = -ez - du * cx - dv * cy;
+            let origin = to_world.translation.vector;
+            let mut rng = ChaCha8Rng::seed_from_u64(noise_seeds[ci]);
             for v in y0 as usize..=y1 as usize {
+                let row_dir = dir0 + dv * v as f32;
+                let row = v * cam.width;
                 for u in x0 as usize..=x1 as usize {
-                    let i = v * cam.width + u;
+                    let i = row + u;
                     let t = frame.triangle[i];
                     if t == NO_TRIANGLE {
                         continue;
                     }
                     let mut d = 1.0 / frame.inv_depth[i];
                     if noise > 0.0 {
-                        d += noise * standard_normal(&mut self.rng);
+                        d += noise * standard_normal(&mut rng);
                     }
-                    let p = to_world * unproject(cam, u, v, d);
+                    let p = Point3::from(origin + (row_dir + du * u as f32) * d);
                     if p.z <= z_min {
                         continue;
                     }
@@ -255,11 +295,29 @@ impl PointCloudObserver {
                             continue;
                         }
                     }
-                    let label = self.geometry.parts[self.geometry.part_of_triangle(t)].label;
-                    self.fused.push(p);
-                    self.sources.push(if label == Label::Object { PointSource::Object } else { PointSource::Hand });
+                    points.push(p);
+                    // Object parts come first in the geometry, then the hand's.
+                    sources.push(if t < object_triangles { PointSource::Object } else { PointSource::Hand });
                 }
             }
+        };
+        if self.config.parallel_cameras {
+            self.frames
+                .par_iter_mut()
+                .zip(self.rasters.par_iter_mut())
+                .zip(self.camera_points.par_iter_mut())
+                .enumerate()
+                .for_each(|(ci, ((frame, raster), (points, sources)))| render_camera(ci, frame, raster, points, sources));
+        } else {
+            for (ci, ((frame, raster), (points, sources))) in self.frames.iter_mut().zip(self.rasters.iter_mut()).zip(self.camera_points.iter_mut()).enumerate() {
+                render_camera(ci, frame, raster, points, sources);
+            }
+        }
+        self.fused.clear();
+        self.sources.clear();
+        for (points, sources) in &self.camera_points {
+            self.fused.extend_from_slice(points);
+            self.sources.extend_from_slice(sources);
         }
         (&self.fused, &self.sources)
     }
@@ -272,7 +330,7 @@ impl PointCloudObserver {
         for (ci, cam) in self.config.cameras.iter().enumerate() {
             let frame = &mut self.frames[ci];
             frame.clear(cam.width, cam.height);
-            self.raster.draw(cam, &self.geometry, &poses, |p| matches!(p.label, Label::Object | Label::Hand), frame);
+            self.rasters[ci].draw(cam, &self.geometry, &poses, |p| matches!(p.label, Label::Object | Label::Hand), frame);
             out.push(frame.inv_depth.iter().map(|&z| if z > 0.0 { 1.0 / z } else { 0.0 }).collect());
         }
         out

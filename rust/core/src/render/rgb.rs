@@ -31,7 +31,7 @@ pub struct RgbRenderer {
 
 impl RgbRenderer {
     pub fn new(scene: &Scene, hand: HandGeometry) -> Result<Self> {
-        Ok(Self::with_geometry(Arc::new(SceneGeometry::from_scene(scene, hand, 0.0)?)))
+        Ok(Self::with_geometry(Arc::new(SceneGeometry::from_scene(scene, hand, 0.0, 0.0)?)))
     }
 
     pub fn with_geometry(geometry: Arc<SceneGeometry>) -> Self {
