@@ -67,6 +67,40 @@ pub const JPOS_BODIES: [&str; 5] = [
     "right_gripper_link_11_tip",
 ];
 
+/// Contact groups of the [SP] reward (spec section 2: thumb, index, middle, ring, palm): each
+/// finger's four links and its tip, then the palm.
+pub const CONTACT_GROUPS: [&[&str]; 5] = [
+    &["right_gripper_link_12", "right_gripper_link_13", "right_gripper_link_14", "right_gripper_link_15", "right_gripper_link_15_tip"],
+    &["right_gripper_link_00", "right_gripper_link_01", "right_gripper_link_02", "right_gripper_link_03", "right_gripper_link_03_tip"],
+    &["right_gripper_link_04", "right_gripper_link_05", "right_gripper_link_06", "right_gripper_link_07", "right_gripper_link_07_tip"],
+    &["right_gripper_link_08", "right_gripper_link_09", "right_gripper_link_10", "right_gripper_link_11", "right_gripper_link_11_tip"],
+    &[PALM_BODY],
+];
+
+/// The hand bodies whose poses and velocities the task observation holds (the 21 bodies with
+/// colliders, the Allegro analogue of the Adroit `*_point` bodies): the palm, links 00..15, then
+/// the 4 tips (thumb, index, middle, ring).
+pub fn observed_bodies() -> Vec<&'static str> {
+    let mut v = vec![PALM_BODY];
+    v.extend(CONTACT_GROUPS[1][..4].iter().chain(&CONTACT_GROUPS[2][..4]).chain(&CONTACT_GROUPS[3][..4]).chain(&CONTACT_GROUPS[0][..4]));
+    v.extend(&FINGERTIP_BODIES);
+    v
+}
+
+/// Joints that `grasp_squeeze` flexes past the reference, with the closing direction: proximal
+/// and middle flexion of index, middle, ring (joints 01, 02, 05, 06, 09, 10) and thumb 14, 15
+/// (as `vividex_envs.grasp_check.ALLEGRO_SQUEEZE_JOINTS`).
+pub const SQUEEZE_JOINTS: [(&str, f64); 8] = [
+    ("right_gripper_joint_01", 1.0),
+    ("right_gripper_joint_02", 1.0),
+    ("right_gripper_joint_05", 1.0),
+    ("right_gripper_joint_06", 1.0),
+    ("right_gripper_joint_09", 1.0),
+    ("right_gripper_joint_10", 1.0),
+    ("right_gripper_joint_14", 1.0),
+    ("right_gripper_joint_15", 1.0),
+];
+
 /// PD drive of the arm joints (stiffness Nm/rad, damping Nms/rad, force limit Nm). Spec section 3 ([SP]).
 /// The arm's force limit is not applied: with damping towards zero velocity (the scene has no
 /// velocity targets) 500 Nm would cap the arm at 500 / 4e4 = 0.0125 rad/s; only the fingers' is.

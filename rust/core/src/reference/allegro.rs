@@ -13,6 +13,7 @@
 //! by damped least squares (warm-started frame to frame), the fingers taken from the reference
 //! (tail frames: the palm translated with the hand points, the fingers of frame `K - 1`).
 
+use super::augment::euler_xyz_from;
 use super::npz::{read_npz, NpyArray};
 use super::trajectory::Trajectory;
 use crate::error::{Result, VividexError};
@@ -144,5 +145,44 @@ impl AllegroTrajectory {
             source: self.source.clone(),
         };
         Ok((t, worst_p, worst_w))
+    }
+
+    /// The reference in "palm form", the representation the tasks augment (the arm joints come
+    /// from IK at each reset): per frame `(x, y, z, rx, ry, rz)` of the palm in the world
+    /// (rotation `Rx(rx) Ry(ry) Rz(rz)`, the branch nearest the previous frame), then the 16
+    /// finger joints. Tail frames (no qpos) move the last palm pose with the hand points and keep
+    /// the fingers of frame `K - 1`, as [`Self::to_arm`]. Positions as stored (object start xy 0).
+    pub fn to_palm_form(&self, floating: &Robot) -> Result<Trajectory> {
+        let palm_f = floating
+            .body_index(ur5_allegro::PALM_BODY)
+            .ok_or_else(|| VividexError::Value(format!("robot {} has no body {}", floating.name, ur5_allegro::PALM_BODY)))?;
+        let k = self.qpos_frames;
+        let last_palm: Isometry3<f64> = floating.forward_kinematics(&self.qpos[k - 1])[palm_f];
+        let mut near = [0.0; 3];
+        let mut out = Vec::with_capacity(self.jpos.len());
+        for t in 0..self.jpos.len() {
+            let (pose, fingers) = if t < k {
+                (floating.forward_kinematics(&self.qpos[t])[palm_f], &self.qpos[t][6..])
+            } else {
+                let mut p = last_palm;
+                p.translation.vector += self.jpos[t][0] - self.jpos[k - 1][0];
+                (p, &self.qpos[k - 1][6..])
+            };
+            let (a, b, c) = euler_xyz_from(&pose.rotation, near);
+            near = [a, b, c];
+            let p = pose.translation.vector;
+            let mut q = vec![p.x, p.y, p.z, a, b, c];
+            q.extend_from_slice(fingers);
+            out.push(q);
+        }
+        Ok(Trajectory {
+            object_name: self.object_name.clone(),
+            robot_qpos: out,
+            robot_jpos: self.jpos.clone(),
+            object_translation: self.object_translation.clone(),
+            object_orientation: self.object_orientation.clone(),
+            pregrasp_step: self.pregrasp_step,
+            source: self.source.clone(),
+        })
     }
 }

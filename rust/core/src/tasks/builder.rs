@@ -6,7 +6,10 @@ use super::params::RewardParams;
 use crate::builtin;
 use crate::error::{Result, VividexError};
 use crate::model::objects::{self, ObjectSpec};
-use crate::model::{adroit, robot::Robot};
+use crate::model::hand::Hand;
+use crate::model::{adroit, robot::Robot, ur5_allegro};
+use super::params::TaskParams;
+use crate::reference::allegro::AllegroTrajectory;
 use crate::reference::augment::RootFrame;
 use crate::reference::{Reference, Trajectory};
 use crate::sim::SimConfig;
@@ -36,6 +39,9 @@ pub struct EnvSpec {
     pub grasp_squeeze: f64,
     /// See [`TaskConfig::hand_init`].
     pub hand_init: HandInit,
+    /// The robot. [`Hand::Allegro`] needs `data_dir`, the relocate task, an arm action mode
+    /// ([`ActionMode::parse_for`]) and, as upstream, `sim = SimConfig::sapien()`.
+    pub hand: Hand,
 }
 
 impl Default for EnvSpec {
@@ -54,6 +60,7 @@ impl Default for EnvSpec {
             sim: SimConfig::default(),
             grasp_squeeze: 0.0,
             hand_init: HandInit::Zero,
+            hand: Hand::Adroit,
         }
     }
 }
@@ -79,6 +86,11 @@ pub fn load_robot(data_dir: Option<&Path>, gym_xml: Option<&Path>) -> Result<Rob
 }
 
 fn resolve_trajectory(spec: &EnvSpec, name: &str) -> Result<PathBuf> {
+    resolve_trajectory_in(spec, name, "ycb")
+}
+
+/// A trajectory path, or a sequence name looked up in `<data_dir>/trajectories/<subdir>`.
+fn resolve_trajectory_in(spec: &EnvSpec, name: &str, subdir: &str) -> Result<PathBuf> {
     let direct = PathBuf::from(name);
     if direct.extension().map(|e| e == "npz").unwrap_or(false) || direct.exists() {
         return Ok(direct);
@@ -88,7 +100,7 @@ fn resolve_trajectory(spec: &EnvSpec, name: &str) -> Result<PathBuf> {
             "trajectory '{name}' is not a file and no data_dir is set to look it up in"
         )));
     };
-    let base = dir.join("trajectories").join("ycb");
+    let base = dir.join("trajectories").join(subdir);
     let file = base.join(format!("{name}.npz"));
     if file.exists() {
         return Ok(file);
@@ -120,6 +132,9 @@ pub fn default_sequence(object_id: &str) -> Option<&'static str> {
 
 /// Builds the shared assets of a spec.
 pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
+    if spec.hand == Hand::Allegro {
+        return build_allegro_assets(spec);
+    }
     let kind = TaskKind::parse(&spec.task, &spec.task_options)?;
     let robot = Arc::new(load_robot(spec.data_dir.as_deref(), spec.gym_adroit_xml.as_deref())?);
     let data = spec.data_dir.as_deref();
@@ -169,6 +184,59 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
         sim: spec.sim.clone(),
         grasp_squeeze: spec.grasp_squeeze,
         hand_init: spec.hand_init,
+        hand: Hand::Adroit,
+    };
+    Ok(Assets { robot, object, reference: Arc::new(reference), config })
+}
+
+/// The UR5 + Allegro relocate task in the SAPIEN scene ([SP]): robot and floating hand from the
+/// data dir's URDF, the reference `<data_dir>/trajectories/allegro/<sequence>.npz` in palm form
+/// (`AllegroTrajectory::to_palm_form`, arm joints from IK at each reset), the object with the
+/// SAPIEN material, [`TaskParams::relocate_sapien`].
+fn build_allegro_assets(spec: &EnvSpec) -> Result<Assets> {
+    let kind = TaskKind::parse(&spec.task, &spec.task_options)?;
+    if kind != TaskKind::Relocate {
+        return Err(VividexError::Value(format!(
+            "hand 'allegro' supports the relocate task only, not '{}': the SAPIEN version's pour and place references \
+             (trajectories/allegro/pour.npz, place.npz) have no containers (spec section 8) and the tank / mug of \
+             this task stand at MuJoCo-table positions the UR5 on the SAPIEN table does not reach",
+            kind.name()
+        )));
+    }
+    let robot = Arc::new(ur5_allegro::load(spec.data_dir.as_deref())?);
+    let data = spec.data_dir.as_deref().expect("ur5_allegro::load checked the data dir");
+    let floating = ur5_allegro::load_floating(Some(data))?;
+    let object_id = match &spec.object {
+        Some(o) => Some(objects::resolve_object_id(o, Some(data))?),
+        None => None,
+    };
+    let sequence = match (&spec.trajectory, &object_id) {
+        (Some(t), _) => t.clone(),
+        (None, Some(id)) => default_sequence(id)
+            .ok_or_else(|| VividexError::Value(format!("no default Allegro sequence for object '{id}': pass trajectory")))?
+            .to_string(),
+        (None, None) => default_sequence(kind.default_object()).unwrap().to_string(),
+    };
+    let t = AllegroTrajectory::load(&resolve_trajectory_in(spec, &sequence, "allegro")?)?;
+    let id = object_id.unwrap_or_else(|| t.object_name.clone());
+    let mut object = objects::load_from_data(data, &id)?;
+    Hand::Allegro.adapt_object(&mut object);
+    let params = TaskParams::relocate_sapien();
+    let mut reference = Reference::from_trajectory(&t.to_palm_form(&floating)?, Some(&RootFrame { base: rapier3d::na::Isometry3::identity() }));
+    if let Some(n) = params.pregrasp_steps {
+        reference.start_step = reference.pre_qpos.len().saturating_sub(n);
+    }
+    let config = TaskConfig {
+        params,
+        task: kind,
+        reward: spec.reward.clone(),
+        mode: spec.mode,
+        stage: spec.stage,
+        action_mode: spec.action_mode,
+        sim: spec.sim.clone(),
+        grasp_squeeze: spec.grasp_squeeze,
+        hand_init: spec.hand_init,
+        hand: Hand::Allegro,
     };
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
 }

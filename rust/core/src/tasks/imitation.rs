@@ -5,11 +5,13 @@
 //! [`ImitationTask::evaluate`] (errors, contacts, success) -> [`compute_reward`] (reads only the
 //! evaluation) -> [`ImitationTask::observation`].
 
+use super::arm_action::{ArmActionMode, ArmHandAction, DEFAULT_RELATIVE_BOUNDS, MAX_ANGULAR_SPEED, MAX_LINEAR_SPEED};
 use super::kind::{TaskKind, TaskScene};
-use super::params::{RewardParams, TaskParams, DEFAULT_RESIDUAL_FINGER_SCALE, DEFAULT_RESIDUAL_SCALE, SQUEEZE_JOINTS};
+use super::params::{sapien, RewardParams, RewardVariant, TaskParams, DEFAULT_RESIDUAL_FINGER_SCALE, DEFAULT_RESIDUAL_SCALE, SQUEEZE_JOINTS};
 use crate::error::{Result, VividexError};
-use crate::math::rot_z;
-use crate::model::adroit;
+use crate::math::{euler_xyz_intrinsic, rot_z};
+use crate::model::hand::Hand;
+use crate::model::{adroit, ik, ur5_allegro};
 use crate::model::objects::ObjectSpec;
 use crate::model::robot::Robot;
 use crate::reference::augment::{augment, EpisodeReference, RootFrame};
@@ -35,6 +37,8 @@ pub enum ActionMode {
     /// target = reference target + a * bound * half range (clipped to the control range), with
     /// `bound = scale` for the arm (root and wrist) and `finger_scale` for the finger actuators.
     Residual { scale: f64, finger_scale: f64 },
+    /// An arm + hand robot (UR5 + Allegro): the 22-D actions of [`super::arm_action`].
+    Arm(ArmActionMode),
 }
 
 impl ActionMode {
@@ -55,6 +59,35 @@ impl ActionMode {
                 finger_scale: finger_scale.unwrap_or(DEFAULT_RESIDUAL_FINGER_SCALE),
             }),
             other => Err(VividexError::unknown("action_mode", other, &["absolute", "residual"])),
+        }
+    }
+
+    /// Parses an action mode of `hand`: Adroit [`Self::parse`]; Allegro `"twist"` (upstream [SP]),
+    /// `"joint"`, or `"relative"` / `"residual"` (reference + `a * bound`: arm bound `scale` rad,
+    /// default 0.1; finger bound `finger_scale` of each half range, default 0.25).
+    pub fn parse_for(hand: Hand, name: &str, scale: Option<f64>, finger_scale: Option<f64>) -> Result<Self> {
+        if hand == Hand::Adroit {
+            return Self::parse(name, scale, finger_scale);
+        }
+        for (what, v) in [("residual_scale", scale), ("residual_finger_scale", finger_scale)] {
+            if let Some(x) = v {
+                if !(x > 0.0 && x.is_finite()) {
+                    return Err(VividexError::Value(format!("{what} must be positive and finite, got {x}")));
+                }
+            }
+        }
+        let names = ["twist", "joint", "relative", "residual"];
+        match name {
+            "twist" => Ok(ActionMode::Arm(ArmActionMode::Twist)),
+            "joint" => Ok(ActionMode::Arm(ArmActionMode::Joint)),
+            "relative" | "residual" => {
+                let (arm, finger) = DEFAULT_RELATIVE_BOUNDS;
+                Ok(ActionMode::Arm(ArmActionMode::Relative {
+                    arm_bound: scale.unwrap_or(arm),
+                    finger_bound: finger_scale.unwrap_or(finger),
+                }))
+            }
+            other => Err(VividexError::unknown("action_mode (hand 'allegro')", other, &names)),
         }
     }
 }
@@ -85,12 +118,15 @@ pub struct TaskConfig {
     pub grasp_squeeze: f64,
     /// Where the hand starts an episode.
     pub hand_init: HandInit,
+    /// The robot: the Adroit hand ([MJ]) or the UR5 + Allegro ([SP]).
+    pub hand: Hand,
 }
 
 /// Initial hand configuration at reset.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum HandInit {
-    /// All joints at 0 (upstream [MJ]: forearm at (0, -0.7, 0.2)).
+    /// Adroit: all joints at 0 (upstream [MJ]: forearm at (0, -0.7, 0.2)); Allegro: the upstream
+    /// UR5 start pose, fingers at 0 ([SP], `ur5_allegro::initial_qpos`).
     #[default]
     Zero,
     /// The first frame of the episode's pre-grasp window (ours): the servos then only have to
@@ -117,6 +153,8 @@ pub struct RewardTerms {
     pub object: f64,
     pub lift: f64,
     pub hand: f64,
+    /// SAPIEN variant only: -1e3 tracking_error^2 - 0.01 sum clip(qvel)^2 (<= 0).
+    pub penalty: f64,
     pub total: f64,
 }
 
@@ -134,6 +172,9 @@ pub struct Evaluation {
     pub object_error: f64,
     pub orientation_error: f64,
     pub hand_error: f64,
+    /// Contact of each finger group with the object. Adroit: the 5 distal links (thumb, index,
+    /// middle, ring, little); Allegro: thumb, index, middle, ring (each finger's links and tip)
+    /// and the palm ([SP] contact groups).
     pub fingertip_contacts: [bool; 5],
     pub robot_object_contact: bool,
     pub object_table_contact: bool,
@@ -142,6 +183,10 @@ pub struct Evaluation {
     pub goal_distance: f64,
     /// Task success in [0, 1] now ([`TaskScene::success`]).
     pub success: f64,
+    /// Arm robots: distance (m) between the palm the drive targets put (FK) and the measured palm.
+    pub tracking_error: f64,
+    /// Arm robots: sum of clip(qvel, -1, 1)^2 over the robot joints.
+    pub qvel_clipped_sq: f64,
 }
 
 /// Episode metrics (spec section 7), over the manipulation frames of the episode.
@@ -184,28 +229,37 @@ struct EpisodeState {
     hand_errors: Vec<f64>,
     max_lift: f64,
     done: bool,
+    /// Servo targets at reset (the arm modes' previous targets at step 0).
+    initial_ctrl: Vec<f64>,
 }
 
-/// Cached body indices of the Adroit hand.
+/// Cached body indices of the robot's hand.
 #[derive(Clone, Debug)]
 struct HandIndex {
-    jpos: [usize; 6],
-    distal: [usize; 5],
+    /// The bodies of `robot_jpos`: palm, then the fingertips (Adroit 6, Allegro 5).
+    tracked: Vec<usize>,
+    /// Bodies of each contact group ([`Evaluation::fingertip_contacts`]).
+    contact_groups: [Vec<usize>; 5],
+    /// Bodies whose poses and velocities the observation holds.
     points: Vec<usize>,
     grasp_site: (usize, Vector3<f64>),
-    tip_sites: [(usize, Vector3<f64>); 5],
+    tip_sites: Vec<(usize, Vector3<f64>)>,
 }
 
-fn hand_index(robot: &Robot) -> Result<HandIndex> {
+fn hand_index(robot: &Robot, hand: Hand) -> Result<HandIndex> {
     let idx = |n: &str| robot.body_index(n).ok_or_else(|| VividexError::Value(format!("robot has no body '{n}'")));
-    let mut jpos = [0; 6];
-    for (k, n) in adroit::JPOS_BODIES.iter().enumerate() {
-        jpos[k] = idx(n)?;
+    let all = |names: &[&str]| names.iter().map(|n| idx(n)).collect::<Result<Vec<usize>>>();
+    if hand == Hand::Allegro {
+        let tracked = all(&ur5_allegro::JPOS_BODIES)?;
+        let groups = ur5_allegro::CONTACT_GROUPS;
+        let contact_groups = [all(groups[0])?, all(groups[1])?, all(groups[2])?, all(groups[3])?, all(groups[4])?];
+        let points = all(&ur5_allegro::observed_bodies())?;
+        let tip_sites = tracked[1..].iter().map(|&b| (b, Vector3::zeros())).collect();
+        return Ok(HandIndex { grasp_site: (tracked[0], Vector3::zeros()), tracked, contact_groups, points, tip_sites });
     }
-    let mut distal = [0; 5];
-    for (k, n) in ["thdistal", "ffdistal", "mfdistal", "rfdistal", "lfdistal"].iter().enumerate() {
-        distal[k] = idx(n)?;
-    }
+    let tracked = all(&adroit::JPOS_BODIES)?;
+    let d = all(&["thdistal", "ffdistal", "mfdistal", "rfdistal", "lfdistal"])?;
+    let contact_groups = [vec![d[0]], vec![d[1]], vec![d[2]], vec![d[3]], vec![d[4]]];
     let points: Vec<usize> = robot.bodies.iter().enumerate().filter(|(_, b)| b.name.ends_with("_point")).map(|(i, _)| i).collect();
     let site = |body: &str, site: &str, fallback: [f64; 3]| -> Result<(usize, Vector3<f64>)> {
         let b = idx(body)?;
@@ -213,11 +267,11 @@ fn hand_index(robot: &Robot) -> Result<HandIndex> {
         Ok((b, p))
     };
     Ok(HandIndex {
-        jpos,
-        distal,
+        tracked,
+        contact_groups,
         points,
         grasp_site: site("palm", "S_grasp", [0.007, -0.05, 0.07])?,
-        tip_sites: [
+        tip_sites: vec![
             site("thdistal", "S_thtip", [0.0, 0.0, 0.0275])?,
             site("ffdistal", "S_fftip", [0.0, 0.0, 0.026])?,
             site("mfdistal", "S_mftip", [0.0, 0.0, 0.026])?,
@@ -243,10 +297,37 @@ pub struct ImitationTask {
     last_eval: Evaluation,
 }
 
-/// Size of the state observation (spec section 3: 346 for relocate).
-pub fn observation_size(robot_dof: usize, points: usize) -> usize {
+/// Size of the state observation (spec section 3: 346 for relocate with the Adroit hand: 30
+/// joints, 16 points, 5 fingertips; 392 with the UR5 + Allegro: 22 joints, 21 points, 4 tips).
+pub fn observation_size(robot_dof: usize, points: usize, tips: usize) -> usize {
     let bodies = points + 1;
-    (robot_dof + 6) + bodies * 3 + bodies * 4 + (robot_dof + 6) + bodies * 6 + 21 + 3 + 15 + 3 + 3 + 8
+    (robot_dof + 6) + bodies * 3 + bodies * 4 + (robot_dof + 6) + bodies * 6 + 21 + 3 + 3 * tips + 3 + 3 + 8
+}
+
+/// The world frame as the "root" of a reference whose qpos starts with a world pose
+/// `(x, y, z, rx, ry, rz)` (the Allegro palm form of [`crate::reference::allegro`]).
+fn world_root() -> RootFrame {
+    RootFrame { base: Isometry3::identity() }
+}
+
+/// Replaces the palm-form qpos of an Allegro episode (palm world pose + fingers) by UR5 + Allegro
+/// joints: damped least squares on the palm, warm-started frame to frame from `q_start`
+/// (pre-grasp window, then the manipulation frames). Returns the worst palm position error (m).
+fn palm_form_to_arm(robot: &Robot, palm: usize, q_start: &[f64], episode: &mut EpisodeReference) -> f64 {
+    let mut q = q_start.to_vec();
+    let mut worst = 0.0f64;
+    let arm = ur5_allegro::ARM_DOF;
+    for frames in [&mut episode.pre_qpos, &mut episode.qpos] {
+        for f in frames.iter_mut() {
+            let target = Isometry3::from_parts(Translation3::new(f[0], f[1], f[2]), euler_xyz_intrinsic(f[3], f[4], f[5]));
+            q[arm..].copy_from_slice(&f[arm..]);
+            let (sol, ep, _) = ik::solve_pose(robot, &q, palm, 0..arm, &target, 300);
+            worst = worst.max(ep);
+            q = sol;
+            f.copy_from_slice(&q);
+        }
+    }
+    worst
 }
 
 impl ImitationTask {
@@ -267,8 +348,20 @@ impl ImitationTask {
                 ));
             }
         }
-        let hand = hand_index(&robot)?;
-        let root = RootFrame::of(&robot);
+        let hand = hand_index(&robot, config.hand)?;
+        let root = match config.hand {
+            Hand::Adroit => RootFrame::of(&robot),
+            Hand::Allegro => world_root(),
+        };
+        if config.hand == Hand::Allegro && !matches!(config.action_mode, ActionMode::Arm(_)) {
+            return Err(VividexError::Value("hand 'allegro' takes the action modes 'twist', 'joint' or 'relative'".into()));
+        }
+        if config.hand == Hand::Adroit && matches!(config.action_mode, ActionMode::Arm(_)) {
+            return Err(VividexError::Value("the 'twist' / 'joint' / 'relative' action modes need hand 'allegro'".into()));
+        }
+        if config.hand == Hand::Adroit && config.reward.variant == RewardVariant::Sapien {
+            return Err(VividexError::Value("reward variant 'sapien' needs hand 'allegro' (its penalties track an arm)".into()));
+        }
         let mut scene = Scene::new(robot, Some(object), config.sim.clone())?;
         let task_scene = TaskScene::build(&config.task, &mut scene)?;
         let initial = scene.snapshot();
@@ -296,7 +389,7 @@ impl ImitationTask {
 
     /// Size of [`Self::observation`].
     pub fn observation_size(&self) -> usize {
-        observation_size(self.scene.robot.dof(), self.hand.points.len()) + self.task_scene.observation_size()
+        observation_size(self.scene.robot.dof(), self.hand.points.len(), self.hand.tip_sites.len()) + self.task_scene.observation_size()
     }
 
     /// Starts an episode. `seed` re-seeds the episode generator (as gymnasium's `reset(seed=...)`).
@@ -318,17 +411,25 @@ impl ImitationTask {
         let x_u: f64 = if p.x_jitter != (0.0, 0.0) { self.rng.gen_range(-1.0..=1.0) } else { 0.0 };
         let stage = self.config.stage;
         let mid_half = |(lo, hi): (f64, f64)| (0.5 * (lo + hi), 0.5 * (hi - lo));
-        let yaw = if stage >= 1 { yaw_u * p.yaw_range } else { 0.0 };
+        let yaw = if stage >= p.yaw_from_stage { yaw_u * p.yaw_range } else { 0.0 };
         let (y_mid, y_half) = mid_half(p.y_range);
-        let y = if stage >= p.y_from_stage { y_mid + y_u * y_half } else { 0.0 };
+        let y = p.init_y + if stage >= p.y_from_stage { y_mid + y_u * y_half } else { 0.0 };
         let (x_mid, x_half) = mid_half(p.x_jitter);
         let x = if stage >= 1 { p.init_x + (x_mid + x_u * x_half) } else { p.init_x };
+        let goal = if p.goal_relative_to_object { goal + Vector3::new(x, y, 0.0) } else { goal };
         let motion = Isometry3::from_parts(Translation3::new(x, y, 0.0), rot_z(yaw));
         self.episode = augment(&self.reference, Some(&self.root), &motion, goal, &p.tail);
+        let rest = match self.config.hand {
+            Hand::Adroit => vec![0.0; self.scene.robot.dof()],
+            Hand::Allegro => ur5_allegro::initial_qpos(&self.scene.robot),
+        };
+        if self.config.hand == Hand::Allegro {
+            palm_form_to_arm(&self.scene.robot, self.hand.tracked[0], &rest, &mut self.episode);
+        }
 
         self.scene.restore(&self.initial);
         let q0 = match self.config.hand_init {
-            HandInit::Zero => vec![0.0; self.scene.robot.dof()],
+            HandInit::Zero => rest,
             HandInit::Reference => self.episode.pre_qpos[0].clone(),
         };
         self.scene.set_qpos(&q0).expect("zero qpos has the robot's size");
@@ -342,6 +443,7 @@ impl ImitationTask {
         self.state = EpisodeState {
             object_com_z0: self.scene.object_com().unwrap().z,
             object_init: init,
+            initial_ctrl: ctrl,
             ..Default::default()
         };
         self.last_eval = self.evaluate();
@@ -353,7 +455,11 @@ impl ImitationTask {
         let q = self.reference_qpos(t);
         if self.config.grasp_squeeze != 0.0 && t + 1 >= self.episode.pregrasp_steps() {
             let mut q = q.clone();
-            for &(joint, sign) in SQUEEZE_JOINTS.iter() {
+            let joints: &[(&str, f64)] = match self.config.hand {
+                Hand::Adroit => &SQUEEZE_JOINTS,
+                Hand::Allegro => &ur5_allegro::SQUEEZE_JOINTS,
+            };
+            for &(joint, sign) in joints.iter() {
                 if let Some(i) = self.scene.robot.joint_index(joint) {
                     q[i] += sign * self.config.grasp_squeeze;
                 }
@@ -394,7 +500,54 @@ impl ImitationTask {
                     .map(|(i, ((a, c), b))| ((c - b) / (self.residual_bound(i) * 0.5 * (a.ctrlrange.1 - a.ctrlrange.0))).clamp(-1.0, 1.0))
                     .collect()
             }
+            ActionMode::Arm(mode) => {
+                let prev = if t == 0 { self.state.initial_ctrl.clone() } else { self.reference_ctrl(t - 1) };
+                self.arm_action_for(mode, ctrl, &prev, t)
+            }
         }
+    }
+
+    /// Arm modes: the action that moves the targets from `prev` to `ctrl` at step `t` (twist: the
+    /// palm twist between the two targets' FK, which the DLS step reproduces approximately).
+    fn arm_action_for(&self, mode: ArmActionMode, ctrl: &[f64], prev: &[f64], t: usize) -> Vec<f64> {
+        let robot = &self.scene.robot;
+        let limits = robot.joint_limits();
+        let arm = ur5_allegro::ARM_DOF;
+        let dt = self.config.sim.control_dt();
+        let finger = |i: usize| {
+            let (lo, hi) = limits[i];
+            ((ctrl[i] - 0.5 * (lo + hi)) / (0.5 * (hi - lo))).clamp(-1.0, 1.0)
+        };
+        let mut a = vec![0.0; ctrl.len()];
+        match mode {
+            ArmActionMode::Relative { arm_bound, finger_bound } => {
+                let r = self.reference_ctrl(t);
+                for i in 0..ctrl.len() {
+                    let (lo, hi) = limits[i];
+                    let bound = if i < arm { arm_bound } else { finger_bound * 0.5 * (hi - lo) };
+                    a[i] = ((ctrl[i] - r[i]) / bound).clamp(-1.0, 1.0);
+                }
+            }
+            ArmActionMode::Joint => {
+                for (i, ai) in a.iter_mut().enumerate() {
+                    *ai = if i < arm { ((ctrl[i] - prev[i]) / (ik::MAX_JOINT_SPEED * dt)).clamp(-1.0, 1.0) } else { finger(i) };
+                }
+            }
+            ArmActionMode::Twist => {
+                let palm = self.hand.tracked[0];
+                let from = robot.forward_kinematics(prev)[palm];
+                let to = robot.forward_kinematics(ctrl)[palm];
+                let e = ik::pose_error(&from, &to);
+                for k in 0..6 {
+                    let scale = if k < 3 { MAX_LINEAR_SPEED } else { MAX_ANGULAR_SPEED };
+                    a[k] = (e[k] / dt / scale).clamp(-1.0, 1.0);
+                }
+                for (i, ai) in a.iter_mut().enumerate().skip(arm) {
+                    *ai = finger(i);
+                }
+            }
+        }
+        a
     }
 
     /// The actions that replay this episode's (augmented) reference, one per step of the horizon.
@@ -402,9 +555,9 @@ impl ImitationTask {
         (0..self.config.params.horizon).map(|t| self.action_for_ctrl(&self.reference_ctrl(t), t)).collect()
     }
 
-    fn ctrl_for_action(&self, action: &[f64]) -> Vec<f64> {
+    fn ctrl_for_action(&self, action: &[f64]) -> Result<Vec<f64>> {
         let acts = &self.scene.robot.actuators;
-        match self.config.action_mode {
+        Ok(match self.config.action_mode {
             ActionMode::Absolute => acts
                 .iter()
                 .zip(action)
@@ -422,7 +575,16 @@ impl ImitationTask {
                     .map(|(i, ((a, x), b))| b + x.clamp(-1.0, 1.0) * self.residual_bound(i) * 0.5 * (a.ctrlrange.1 - a.ctrlrange.0))
                     .collect()
             }
-        }
+            ActionMode::Arm(mode) => {
+                let arm = ArmHandAction { mode, arm_dof: ur5_allegro::ARM_DOF, palm: self.hand.tracked[0], dt: self.config.sim.control_dt() };
+                // The previous targets (not the measured joints) are integrated: the drives' lag
+                // does not eat the motion (arm_action.rs).
+                let prev = self.scene.ctrl().to_vec();
+                let reference = self.reference_ctrl(self.state.t);
+                let targets = arm.targets(&self.scene.robot, &prev, action, Some(&reference))?;
+                self.scene.ctrl_for_qpos(&targets)
+            }
+        })
     }
 
     /// Residual bound of actuator `i` (fraction of its half range): arm (root and wrist joints,
@@ -437,7 +599,7 @@ impl ImitationTask {
                     finger_scale
                 }
             }
-            ActionMode::Absolute => 1.0,
+            ActionMode::Absolute | ActionMode::Arm(_) => 1.0,
         }
     }
 
@@ -456,7 +618,7 @@ impl ImitationTask {
     /// Applies an action for one control step.
     pub fn step(&mut self, action: &[f64]) -> Result<StepResult> {
         self.check_action(action)?;
-        let ctrl = self.ctrl_for_action(action);
+        let ctrl = self.ctrl_for_action(action)?;
         self.scene.set_ctrl(&ctrl)?;
         self.scene.step();
         self.state.t += 1;
@@ -474,9 +636,11 @@ impl ImitationTask {
         let p = self.episode.pregrasp_steps();
         let l = self.episode.len();
         let t = self.state.t;
+        let sapien = r.variant == RewardVariant::Sapien;
         let mut terminated = false;
         if eval.stage == Stage::PreGrasp as u8 {
-            if train && eval.robot_object_contact {
+            // [SP] (spec section 2) terminates the pre-grasp only on failure at its last step.
+            if train && eval.robot_object_contact && !sapien {
                 terminated = true;
             }
             if t == p {
@@ -495,10 +659,14 @@ impl ImitationTask {
                 if train && eval.object_error >= r.object_termination_err {
                     terminated = true;
                 }
+                // [SP]: lost contact after the pre-grasp terminates (spec section 2).
+                if train && sapien && !eval.robot_object_contact {
+                    terminated = true;
+                }
                 if t + 1 >= p + l {
                     let ok = eval.robot_object_contact && eval.object_error <= r.imitation_success_err;
                     self.state.imitation_success = ok;
-                    if train && !ok {
+                    if train && !ok && !sapien {
                         terminated = true;
                     }
                 }
@@ -516,7 +684,8 @@ impl ImitationTask {
         let t = self.state.t;
         let p = self.episode.pregrasp_steps();
         let l = self.episode.len();
-        let poses: Vec<Isometry3<f64>> = self.hand.jpos.iter().map(|&b| self.scene.body_pose(b)).collect();
+        let poses: Vec<Isometry3<f64>> = self.hand.tracked.iter().map(|&b| self.scene.body_pose(b)).collect();
+        let n = poses.len();
         let pos = |k: usize| poses[k].translation.vector;
         let obj = self.scene.object_pose().unwrap();
         let com = self.scene.object_com().unwrap();
@@ -537,8 +706,15 @@ impl ImitationTask {
             object_quat: obj.rotation,
             ..Default::default()
         };
-        for (k, &b) in self.hand.distal.iter().enumerate() {
-            e.fingertip_contacts[k] = self.scene.body_touches_object(b);
+        for (k, group) in self.hand.contact_groups.iter().enumerate() {
+            e.fingertip_contacts[k] = group.iter().any(|&b| self.scene.body_touches_object(b));
+        }
+        if self.config.hand == Hand::Allegro {
+            // The palm the drive targets ask for against the measured one ([SP] tracking penalty).
+            let targets = self.scene.ctrl();
+            let palm = self.hand.tracked[0];
+            e.tracking_error = (self.scene.robot.forward_kinematics(targets)[palm].translation.vector - pos(0)).norm();
+            e.qvel_clipped_sq = self.scene.qvel().iter().map(|v| v.clamp(-sapien::QVEL_CLIP, sapien::QVEL_CLIP).powi(2)).sum();
         }
         e.robot_object_contact = self.scene.robot_touches_object();
         e.object_table_contact = self.scene.object_touches_table();
@@ -548,7 +724,9 @@ impl ImitationTask {
                 let k = t.saturating_sub(1).min(p - 1);
                 e.ref_index = k;
                 let refs = &self.episode.pre_jpos[k];
-                e.pregrasp_error = (0..6).map(|i| (pos(i) - refs[i]).norm()).sum::<f64>() / 6.0;
+                // [MJ]: palm and fingertips; [SP]: the 4 fingertips only (spec section 2).
+                let first = if self.config.reward.variant == RewardVariant::Sapien { 1 } else { 0 };
+                e.pregrasp_error = (first..n).map(|i| (pos(i) - refs[i]).norm()).sum::<f64>() / (n - first) as f64;
                 e.pregrasp_success = self.state.pregrasp_success;
                 // Object error against the first manipulation frame (for the info dict).
                 e.object_error = (object_pos - self.episode.object_pos[0]).norm();
@@ -560,7 +738,7 @@ impl ImitationTask {
                 e.object_error = (object_pos - ref_pos).norm();
                 e.orientation_error = obj.rotation.angle_to(&self.episode.object_quat[j]);
                 let refs = &self.episode.jpos[j];
-                e.hand_error = (1..6).map(|i| (pos(i) - refs[i]).norm()).sum::<f64>() / 5.0;
+                e.hand_error = (1..n).map(|i| (pos(i) - refs[i]).norm()).sum::<f64>() / (n - 1) as f64;
                 e.pregrasp_success = self.state.pregrasp_success;
                 e.pregrasp_error = self.state.pregrasp_error;
                 let z0 = self.episode.object_pos[0].z;
@@ -652,7 +830,7 @@ impl ImitationTask {
         let site = |(b, p): (usize, Vector3<f64>)| (scene.body_pose(b) * Point3::from(p)).coords;
         let grasp = site(self.hand.grasp_site);
         o.extend((grasp - com).iter());
-        for s in self.hand.tip_sites {
+        for &s in &self.hand.tip_sites {
             o.extend((site(s) - com).iter());
         }
         let goal = self.episode.goal;
@@ -705,5 +883,15 @@ pub fn compute_reward(e: &Evaluation, r: &RewardParams) -> RewardTerms {
         }
     }
     t.total = t.pregrasp + t.contact + t.object + t.lift + t.hand;
+    if r.variant == RewardVariant::Sapien {
+        // [SP] (spec section 2): penalties on the arm's tracking error and the joint speeds, every
+        // step; every term divided by 10 so that they still sum to the total.
+        t.penalty = -sapien::TRACKING_PENALTY * e.tracking_error.powi(2) - sapien::QVEL_PENALTY * e.qvel_clipped_sq;
+        let s = 1.0 / sapien::REWARD_DIVISOR;
+        for x in [&mut t.pregrasp, &mut t.contact, &mut t.object, &mut t.lift, &mut t.hand, &mut t.penalty] {
+            *x *= s;
+        }
+        t.total = t.pregrasp + t.contact + t.object + t.lift + t.hand + t.penalty;
+    }
     t
 }

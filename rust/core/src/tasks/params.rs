@@ -42,6 +42,64 @@ pub struct RewardParams {
     /// Ablation switches of [P] Table I: R1 drops the hand reward in pre-grasp, R2 in manipulation.
     pub use_pregrasp_hand_reward: bool,
     pub use_manipulation_hand_reward: bool,
+    /// Which reward: the MuJoCo one ([MJ], default) or the SAPIEN one ([SP], [`RewardParams::sapien`]).
+    pub variant: RewardVariant,
+}
+
+/// The two upstream rewards (spec section 2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum RewardVariant {
+    /// [MJ] `rewards.py` ObjectMimic: the terms as listed in [`RewardParams`].
+    #[default]
+    Mujoco,
+    /// [SP]: the same terms without the hand-term gate, the pre-grasp error over the 4 fingertips,
+    /// plus [`sapien::TRACKING_PENALTY`] and [`sapien::QVEL_PENALTY`], all divided by
+    /// [`sapien::REWARD_DIVISOR`]; its termination rules ([`sapien`]).
+    Sapien,
+}
+
+impl RewardVariant {
+    /// Parses `"mujoco"` or `"sapien"`.
+    pub fn parse(name: &str) -> crate::error::Result<Self> {
+        match name {
+            "mujoco" => Ok(Self::Mujoco),
+            "sapien" => Ok(Self::Sapien),
+            other => Err(crate::error::VividexError::unknown("reward variant", other, &["mujoco", "sapien"])),
+        }
+    }
+}
+
+/// Every constant of the SAPIEN version ([SP], `MoreanP/vividex_sapien`, UR5 + Allegro) that
+/// differs from the MuJoCo one, as `shared/spec/vividex-reference.md` gives them.
+pub mod sapien {
+    /// Pre-grasp window length (control steps), fixed. Spec section 2 [SP]. (The Adroit window
+    /// starts at the first frame with ARTz > 0, a joint the arm robot does not have, so the
+    /// Allegro env uses this window with either reward variant.)
+    pub const PREGRASP_STEPS: usize = 15;
+    /// Penalty weight on the squared Cartesian tracking error of the arm (m^2): -1e3 e^2. Spec
+    /// section 2 [SP]. Ours: e = distance between the palm the arm's drive targets put (FK) and
+    /// the measured palm, after the step (the spec does not define e further).
+    pub const TRACKING_PENALTY: f64 = 1e3;
+    /// Penalty weight on the joint velocities: -0.01 sum clip(qvel, -1, 1)^2. Spec section 2 [SP].
+    pub const QVEL_PENALTY: f64 = 0.01;
+    /// Joint velocity clip of that penalty (rad/s). Spec section 2 [SP].
+    pub const QVEL_CLIP: f64 = 1.0;
+    /// The total reward is divided by this. Spec section 2 [SP] ("total /10").
+    pub const REWARD_DIVISOR: f64 = 10.0;
+    /// Train-mode termination when the object is this far from its reference (m). Spec section 2 [SP].
+    pub const OBJECT_TERMINATION_ERR: f64 = 0.15;
+    /// Object start (x, y) on the SAPIEN table at stage 0 (m). Spec section 6 [SP].
+    pub const OBJECT_START: (f64, f64) = (0.35, 0.35);
+    /// Object start x and y ranges from stage 1 on: U(0.3, 0.4)^2 (m). Spec section 6 [SP].
+    pub const OBJECT_RANGE: (f64, f64) = (0.3, 0.4);
+    /// Object yaw range from stage 2 on (rad): +-15 deg. Spec section 6 [SP].
+    pub const YAW_RANGE: f64 = 15.0 * std::f64::consts::PI / 180.0;
+    /// First stage with the yaw. Spec section 6 [SP].
+    pub const YAW_FROM_STAGE: u8 = 2;
+    /// Goal relative to the object start (m): the Allegro references' relocate tails end 0.2 m
+    /// straight above the object's start (all 284 relocate files of `trajectories/allegro`); the
+    /// spec gives no [SP] goal distribution.
+    pub const GOAL_OFFSET: [f64; 3] = [0.0, 0.0, 0.2];
 }
 
 impl Default for RewardParams {
@@ -64,6 +122,21 @@ impl Default for RewardParams {
             gate_hand_term: true,
             use_pregrasp_hand_reward: true,
             use_manipulation_hand_reward: true,
+            variant: RewardVariant::Mujoco,
+        }
+    }
+}
+
+impl RewardParams {
+    /// The SAPIEN version's reward (spec section 2 [SP], constants in [`sapien`]): the shared
+    /// terms with the hand term not gated, the penalties, total / 10, termination at object error
+    /// >= 0.15 m or lost contact after the pre-grasp, no termination on pre-grasp contact.
+    pub fn sapien() -> Self {
+        Self {
+            gate_hand_term: false,
+            object_termination_err: sapien::OBJECT_TERMINATION_ERR,
+            variant: RewardVariant::Sapien,
+            ..Self::default()
         }
     }
 }
@@ -78,8 +151,16 @@ pub struct TaskParams {
     /// From stage 1 on, x offset U(lo, hi) added to `init_x` (m). [MJ] relocate none, pour
     /// (-0.06, 0.04), place (-0.05, 0.05).
     pub x_jitter: (f64, f64),
-    /// Stage 1 yaw range (rad). [MJ] relocate +-pi/12, pour and place none.
+    /// Yaw range (rad) from stage `yaw_from_stage` on. [MJ] relocate +-pi/12 from stage 1, pour
+    /// and place none.
     pub yaw_range: f64,
+    pub yaw_from_stage: u8,
+    /// Object start y at every stage (m), added to the `y_range` draw. [MJ] 0.
+    pub init_y: f64,
+    /// The goal ranges are offsets from the object's start (true) or world positions ([MJ]).
+    pub goal_relative_to_object: bool,
+    /// Fixed pre-grasp window length (steps); `None`: the [MJ] rule (first frame with ARTz > 0).
+    pub pregrasp_steps: Option<usize>,
     /// Object start y U(lo, hi) from stage `y_from_stage` on (m). [MJ] relocate (-0.0375, 0.0375)
     /// from stage 2, pour and place (0, 0.1) from stage 1.
     pub y_range: (f64, f64),
@@ -106,6 +187,10 @@ impl TaskParams {
             init_x: -0.0625,
             x_jitter: (0.0, 0.0),
             yaw_range: std::f64::consts::PI / 12.0,
+            yaw_from_stage: 1,
+            init_y: 0.0,
+            goal_relative_to_object: false,
+            pregrasp_steps: None,
             y_range: (-0.0375, 0.0375),
             y_from_stage: 2,
             goal_x: (-0.3, 0.1),
@@ -144,6 +229,31 @@ impl TaskParams {
                 waypoint_spacing: 0.02,
                 goal_z_from_keyframe: true,
             },
+            ..Self::relocate()
+        }
+    }
+
+    /// Relocate in the SAPIEN scene ([SP], UR5 + Allegro; constants in [`sapien`], spec section
+    /// 6): object at (0.35, 0.35) at stage 0, x and y U(0.3, 0.4) from stage 1, yaw +-15 deg from
+    /// stage 2; goal 0.2 m above the start; pre-grasp window 15 steps. Horizon, tail and success
+    /// radii as [MJ] relocate.
+    pub fn relocate_sapien() -> Self {
+        let (x0, y0) = sapien::OBJECT_START;
+        let (lo, hi) = sapien::OBJECT_RANGE;
+        let g = sapien::GOAL_OFFSET;
+        Self {
+            init_x: x0,
+            x_jitter: (lo - x0, hi - x0),
+            init_y: y0,
+            y_range: (lo - y0, hi - y0),
+            y_from_stage: 1,
+            yaw_range: sapien::YAW_RANGE,
+            yaw_from_stage: sapien::YAW_FROM_STAGE,
+            goal_x: (g[0], g[0]),
+            goal_y: (g[1], g[1]),
+            goal_z: (g[2], g[2]),
+            goal_relative_to_object: true,
+            pregrasp_steps: Some(sapien::PREGRASP_STEPS),
             ..Self::relocate()
         }
     }
