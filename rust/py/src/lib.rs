@@ -20,6 +20,7 @@ use vividex_core::model::hand::Hand;
 use vividex_core::sim::{Scene, SimConfig, Snapshot};
 use vividex_core::tasks::builder::{build_assets, load_robot, Assets, EnvSpec};
 use vividex_core::tasks::imitation::{Evaluation, HandInit, ImitationTask, RewardTerms, StepResult};
+use vividex_core::tasks::params::{RewardParams, RewardVariant};
 use vividex_core::tasks::{ActionMode, Mode, TaskOptions};
 use vividex_core::VividexError;
 use vividex_core::render::{HandGeometry, ObsMode, PointCloudObserver, RgbRenderer};
@@ -72,7 +73,9 @@ fn make_spec(
     sim: Option<&Bound<'_, PyDict>>,
     hand_init: &str,
     task_options: Option<&Bound<'_, PyDict>>,
+    hand: &str,
 ) -> PyResult<EnvSpec> {
+    let hand = Hand::parse(hand).map_err(to_py)?;
     let mode = match mode {
         "train" => Mode::Train,
         "test" => Mode::Test,
@@ -86,12 +89,21 @@ fn make_spec(
         gym_adroit_xml,
         mode,
         stage,
-        action_mode: ActionMode::parse(action_mode, residual_scale, residual_finger_scale).map_err(to_py)?,
+        action_mode: ActionMode::parse_for(hand, action_mode, residual_scale, residual_finger_scale).map_err(to_py)?,
         grasp_squeeze,
         hand_init: HandInit::parse(hand_init).map_err(to_py)?,
+        hand,
+        sim: hand.sim_config(),
         ..Default::default()
     };
     if let Some(r) = reward {
+        // The variant first: it is a preset the other keys then override.
+        if let Some(v) = r.get_item("variant")? {
+            let name: String = v.extract()?;
+            if RewardVariant::parse(&name).map_err(to_py)? == RewardVariant::Sapien {
+                spec.reward = RewardParams::sapien();
+            }
+        }
         for (k, v) in r.iter() {
             let key: String = k.extract()?;
             let p = &mut spec.reward;
@@ -107,6 +119,7 @@ fn make_spec(
                 "contact_weight" => p.contact_weight = f()?,
                 "lift_bonus" => p.lift_bonus = f()?,
                 "pregrasp_scale" => p.pregrasp_scale = f()?,
+                "variant" => {}
                 other => {
                     return Err(to_py(VividexError::unknown(
                         "reward option",
@@ -114,7 +127,7 @@ fn make_spec(
                         &[
                             "gate_on_contact", "gate_hand_term", "use_pregrasp_hand_reward",
                             "use_manipulation_hand_reward", "hand_weight", "object_weight",
-                            "contact_weight", "lift_bonus", "pregrasp_scale",
+                            "contact_weight", "lift_bonus", "pregrasp_scale", "variant",
                         ],
                     )))
                 }
@@ -122,7 +135,7 @@ fn make_spec(
         }
     }
     if let Some(s) = sim {
-        spec.sim = sim_config(s)?;
+        spec.sim = sim_config_from(hand.sim_config(), s)?;
     }
     if let Some(o) = task_options {
         spec.task_options = task_options_of(o)?;
@@ -142,10 +155,6 @@ fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
         }
     }
     Ok(o)
-}
-
-fn sim_config(s: &Bound<'_, PyDict>) -> PyResult<SimConfig> {
-    sim_config_from(SimConfig::default(), s)
 }
 
 fn sim_config_from(base: SimConfig, s: &Bound<'_, PyDict>) -> PyResult<SimConfig> {
@@ -179,6 +188,7 @@ fn terms_dict(d: &Bound<'_, PyDict>, r: &RewardTerms) -> PyResult<()> {
     d.set_item("reward_object", r.object)?;
     d.set_item("reward_lift", r.lift)?;
     d.set_item("reward_hand", r.hand)?;
+    d.set_item("reward_penalty", r.penalty)?;
     Ok(())
 }
 
@@ -201,6 +211,7 @@ fn eval_dict<'py>(py: Python<'py>, e: &Evaluation) -> PyResult<Bound<'py, PyDict
     d.set_item("hand_error", e.hand_error)?;
     d.set_item("goal_distance", e.goal_distance)?;
     d.set_item("success", e.success)?;
+    d.set_item("tracking_error", e.tracking_error)?;
     Ok(d)
 }
 
@@ -229,7 +240,7 @@ fn action_vec(a: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
     Ok(arr.as_slice()?.to_vec())
 }
 
-/// One ViViDex task instance (Adroit hand, one object, one reference).
+/// One ViViDex task instance (Adroit hand or UR5 + Allegro, one object, one reference).
 #[pyclass(module = "vividex_envs._vividex", unsendable)]
 struct TaskEnv {
     assets: Arc<Assets>,
@@ -245,7 +256,7 @@ struct TaskEnv {
 #[pymethods]
 impl TaskEnv {
     #[new]
-    #[pyo3(signature = (task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, hand_init="zero", task_options=None, obs_mode="state", point_cloud=None))]
+    #[pyo3(signature = (task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, hand_init="zero", task_options=None, obs_mode="state", point_cloud=None, hand="adroit"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         task: &str,
@@ -266,11 +277,12 @@ impl TaskEnv {
         task_options: Option<&Bound<'_, PyDict>>,
         obs_mode: &str,
         point_cloud: Option<&Bound<'_, PyDict>>,
+        hand: &str,
     ) -> PyResult<Self> {
         guard(|| {
             let mode_v = vision::obs_mode(obs_mode)?;
             let pc = vision::point_cloud_config(point_cloud)?;
-            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim, hand_init, task_options)?;
+            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim, hand_init, task_options, hand)?;
             let assets = Arc::new(build_assets(&spec).map_err(to_py)?);
             let task = assets.instantiate(seed).map_err(to_py)?;
             let observer = if mode_v.has_point_cloud() { Some(PointCloudObserver::new(pc, &task.scene, seed).map_err(to_py)?) } else { None };
@@ -533,7 +545,7 @@ struct BatchEnv {
 #[pymethods]
 impl BatchEnv {
     #[new]
-    #[pyo3(signature = (num_envs, task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, hand_init="zero", num_threads=0, task_options=None, obs_mode="state", point_cloud=None))]
+    #[pyo3(signature = (num_envs, task="relocate", object=None, trajectory=None, data_dir=None, gym_adroit_xml=None, mode="train", stage=0, action_mode="absolute", residual_scale=None, residual_finger_scale=None, grasp_squeeze=0.0, reward=None, sim=None, seed=0, hand_init="zero", num_threads=0, task_options=None, obs_mode="state", point_cloud=None, hand="adroit"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
@@ -556,6 +568,7 @@ impl BatchEnv {
         task_options: Option<&Bound<'_, PyDict>>,
         obs_mode: &str,
         point_cloud: Option<&Bound<'_, PyDict>>,
+        hand: &str,
     ) -> PyResult<Self> {
         guard(|| {
             if num_envs == 0 {
@@ -563,7 +576,7 @@ impl BatchEnv {
             }
             let mode_v = vision::obs_mode(obs_mode)?;
             let pc = vision::point_cloud_config(point_cloud)?;
-            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim, hand_init, task_options)?;
+            let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim, hand_init, task_options, hand)?;
             let assets = build_assets(&spec).map_err(to_py)?;
             let tasks = (0..num_envs)
                 .map(|i| assets.instantiate(seed + i as u64))
