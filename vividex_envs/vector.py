@@ -25,11 +25,12 @@ def make_batch(num_envs: int, seed: int = 0, num_threads: int = 0, **kwargs) -> 
     """A Rust ``BatchEnv`` from ``gym.make``-style keyword arguments."""
     kw = env_kwargs(
         kwargs.pop("object", None), kwargs.pop("trajectory", None), kwargs.pop("data_dir", None),
-        kwargs.pop("mode", "train"), kwargs.pop("stage", None), kwargs.pop("action_mode", "absolute"),
+        kwargs.pop("mode", "train"), kwargs.pop("stage", None), kwargs.pop("action_mode", None),
         kwargs.pop("residual_scale", None), kwargs.pop("reward", None), kwargs.pop("sim", None),
         kwargs.pop("residual_finger_scale", None), kwargs.pop("grasp_squeeze", 0.0),
         kwargs.pop("hand_init", "zero"),
         task=kwargs.pop("task", "relocate"), task_options=_task_options(kwargs),
+        hand=kwargs.pop("hand", "adroit"),
     )
     kwargs.pop("render_mode", None)
     kwargs.pop("render_camera", None)

@@ -106,7 +106,7 @@ class PourEnv(_ContainerTaskEnv):
         data_dir: str | os.PathLike | None = None,
         mode: str = "train",
         stage: int | None = None,
-        action_mode: str = "absolute",
+        action_mode: str | None = None,
         residual_scale: float | None = None,
         residual_finger_scale: float | None = None,
         grasp_squeeze: float = 0.0,
@@ -118,6 +118,7 @@ class PourEnv(_ContainerTaskEnv):
         point_cloud: dict[str, Any] | None = None,
         render_camera: str | dict[str, Any] | None = None,
         render_size: tuple[int, int] = (480, 480),
+        hand: str = "adroit",
         particle_count: int | None = None,
         particle_radius: float | None = None,
     ) -> None:
@@ -128,6 +129,7 @@ class PourEnv(_ContainerTaskEnv):
             action_mode=action_mode, residual_scale=residual_scale, residual_finger_scale=residual_finger_scale,
             grasp_squeeze=grasp_squeeze, reward=reward, sim=sim, render_mode=render_mode, hand_init=hand_init,
             obs_mode=obs_mode, point_cloud=point_cloud, render_camera=render_camera, render_size=render_size,
+            hand=hand,
         )
 
 

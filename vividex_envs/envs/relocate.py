@@ -1,4 +1,5 @@
-"""ViViDex-Relocate-v0: move a YCB object to a goal with the Adroit hand, guided by a human video."""
+"""ViViDex-Relocate-v0: move a YCB object to a goal with the Adroit hand (or the Allegro hand on a
+UR5 arm, ``hand="allegro"``), guided by a human video."""
 
 from __future__ import annotations
 
@@ -34,6 +35,33 @@ OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = (
 )
 
 
+#: Slices of the 392-D state observation with ``hand="allegro"`` (UR5 + Allegro, 22 joints; the
+#: 21 observed bodies are the palm, links 00..15 and the 4 tips; 4 fingertip sites), same order.
+ALLEGRO_OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("robot_qpos", 22),
+    ("object_qpos", 6),
+    ("point_positions", 63),
+    ("object_com", 3),
+    ("point_quaternions", 84),
+    ("object_quaternion", 4),
+    ("robot_qvel", 22),
+    ("object_qvel", 6),
+    ("point_velocities", 126),
+    ("object_velocity", 6),
+    ("future_object_poses", 21),
+    ("grasp_minus_object", 3),
+    ("fingertips_minus_object", 12),
+    ("grasp_minus_goal", 3),
+    ("object_minus_goal", 3),
+    ("phase_sin", 4),
+    ("phase_cos", 4),
+)
+
+#: The robots of ``hand`` and the action modes of each (the first is the default).
+HANDS = ("adroit", "allegro")
+ACTION_MODES = {"adroit": ("absolute", "residual"), "allegro": ("twist", "joint", "relative", "residual")}
+
+
 #: Observation modes (``obs_mode``): the state vector, or a Dict with point clouds.
 OBS_MODES = ("state", "pointcloud", "state+pointcloud")
 
@@ -51,10 +79,10 @@ def observation_space_for(task: Any) -> spaces.Space:
     return spaces.Dict(d)
 
 
-def observation_slices() -> dict[str, slice]:
-    """Name -> slice of the state observation."""
+def observation_slices(hand: str = "adroit") -> dict[str, slice]:
+    """Name -> slice of the state observation of ``hand`` ("adroit" or "allegro")."""
     out, start = {}, 0
-    for name, size in OBSERVATION_LAYOUT:
+    for name, size in (ALLEGRO_OBSERVATION_LAYOUT if hand == "allegro" else OBSERVATION_LAYOUT):
         out[name] = slice(start, start + size)
         start += size
     return out
@@ -66,7 +94,7 @@ def env_kwargs(
     data_dir: str | os.PathLike | None,
     mode: str,
     stage: int | None,
-    action_mode: str,
+    action_mode: str | None,
     residual_scale: float | None,
     reward: dict[str, Any] | None,
     sim: dict[str, Any] | None,
@@ -75,8 +103,15 @@ def env_kwargs(
     hand_init: str = "zero",
     task: str = "relocate",
     task_options: dict[str, Any] | None = None,
+    hand: str = "adroit",
 ) -> dict[str, Any]:
     """Keyword arguments of the Rust task, with paths resolved and defaults applied."""
+    if hand not in HANDS:
+        raise ValueError(f"hand must be one of {HANDS}, got {hand!r}")
+    if action_mode is None:
+        action_mode = ACTION_MODES[hand][0]
+    if action_mode not in ACTION_MODES[hand]:
+        raise ValueError(f"action_mode for hand={hand!r} must be one of {ACTION_MODES[hand]}, got {action_mode!r}")
     if mode not in ("train", "test"):
         raise ValueError(f"mode must be 'train' or 'test', got {mode!r}")
     if stage is None:
@@ -84,7 +119,13 @@ def env_kwargs(
     if stage not in (0, 1, 2):
         raise ValueError(f"stage must be 0, 1 or 2, got {stage!r}")
     data = resolve_data_dir(data_dir)
-    gym_xml = gymnasium_robotics_adroit_xml()
+    if hand == "allegro" and data is None:
+        raise FileNotFoundError(
+            "hand='allegro' needs the data directory (robots/ur5_allegro/ur5_allegro.urdf and "
+            "trajectories/allegro): pass data_dir or set VIVIDEX_DATA. There is no built-in copy: the UR5 "
+            "of that URDF is a calibrated instance (docs/allegro.md)"
+        )
+    gym_xml = gymnasium_robotics_adroit_xml() if hand == "adroit" else None
     if data is None and gym_xml is None:
         raise FileNotFoundError(
             "no Adroit hand model: install gymnasium-robotics or pass data_dir / set VIVIDEX_DATA"
@@ -105,6 +146,7 @@ def env_kwargs(
         reward=reward,
         sim=sim,
         task_options=task_options,
+        hand=hand,
     )
 
 
@@ -271,7 +313,7 @@ class RelocateEnv(gym.Env):
         data_dir: str | os.PathLike | None = None,
         mode: str = "train",
         stage: int | None = None,
-        action_mode: str = "absolute",
+        action_mode: str | None = None,
         residual_scale: float | None = None,
         residual_finger_scale: float | None = None,
         grasp_squeeze: float = 0.0,
@@ -283,16 +325,20 @@ class RelocateEnv(gym.Env):
         point_cloud: dict[str, Any] | None = None,
         render_camera: str | dict[str, Any] | None = None,
         render_size: tuple[int, int] = (480, 480),
+        hand: str = "adroit",
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
+        if hand == "allegro" and obs_mode != "state":
+            raise ValueError("hand='allegro' has the state observation only (obs_mode='state'): the point-cloud "
+                             "hand frames and meshes are the Adroit hand's")
         self.render_mode = render_mode
         self._render = {"camera": render_camera, "width": int(render_size[0]), "height": int(render_size[1])}
         self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,
                                   residual_finger_scale, grasp_squeeze, hand_init, task=self.TASK,
-                                  task_options=getattr(self, "_task_options", None))
+                                  task_options=getattr(self, "_task_options", None), hand=hand)
         self._vision = {"obs_mode": obs_mode, "point_cloud": point_cloud}
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0, **self._vision)
         n_act = self._task.action_size
@@ -340,7 +386,7 @@ class RelocateEnv(gym.Env):
         return self._task.fused_point_cloud()
 
     def reference_actions(self) -> np.ndarray:
-        """Actions (horizon, 30) that replay this episode's augmented reference in the current action mode."""
+        """Actions (horizon, 30 Adroit / 22 Allegro) that replay this episode's augmented reference in the current action mode."""
         return self._task.reference_actions()
 
     def episode_reference(self) -> dict[str, Any]:
@@ -354,6 +400,11 @@ class RelocateEnv(gym.Env):
     @property
     def stage(self) -> int:
         return self._task.stage
+
+    @property
+    def hand(self) -> str:
+        """The robot: ``"adroit"`` or ``"allegro"``."""
+        return self._kwargs["hand"]
 
     @property
     def object_id(self) -> str:
@@ -376,7 +427,8 @@ class RelocateEnv(gym.Env):
             object=k["object"], trajectory=k["trajectory"], data_dir=k["data_dir"], mode=k["mode"],
             stage=k["stage"], action_mode=k["action_mode"], residual_scale=k["residual_scale"],
             residual_finger_scale=k["residual_finger_scale"], grasp_squeeze=k["grasp_squeeze"],
-            reward=k["reward"], sim=k["sim"], hand_init=k.get("hand_init", "zero"), render_mode=state.get("render_mode"),
+            reward=k["reward"], sim=k["sim"], hand_init=k.get("hand_init", "zero"), hand=k.get("hand", "adroit"),
+            render_mode=state.get("render_mode"),
             render_camera=state.get("render", {}).get("camera"),
             render_size=(state.get("render", {}).get("width", 480), state.get("render", {}).get("height", 480)),
             **state.get("vision", {}),

@@ -52,7 +52,7 @@ EVAL_COLUMNS = ("step", *METRIC_KEYS, "return", "stage", "pregrasp_success", "ma
 #: The env ids train() accepts and the Rust task of each (the SB3 VecEnv is built from the task).
 ENV_TASKS = {"ViViDex-Relocate-v0": "relocate", "ViViDex-Pour-v0": "pour", "ViViDex-PlaceInside-v0": "place_inside"}
 _ENV_KEYS = ("object", "trajectory", "action_mode", "residual_scale", "residual_finger_scale", "grasp_squeeze",
-             "hand_init", "reward", "sim")
+             "hand_init", "reward", "sim", "hand")
 #: Seed base of the curriculum's stochastic episodes (apart from the evaluation seeds).
 _CURRICULUM_SEED = 1_000_000
 
@@ -100,14 +100,24 @@ def _normalise_trajectory(trajectory: str | os.PathLike | None) -> str | None:
     return t
 
 
-def initial_action_mean(data_dir: str | os.PathLike | None, sim: dict[str, Any] | None = None) -> np.ndarray:
+def initial_action_mean(data_dir: str | os.PathLike | None, sim: dict[str, Any] | None = None,
+                        hand: str = "adroit") -> np.ndarray:
     """Upstream warm start: the normalised action of qpos = 0, +0.2 on index 1 and 6..29, clipped to +-1.
 
     Normalised action of a control target c of actuator i: (c - mid_i) / half_range_i (the inverse
-    of the absolute action mapping).
+    of the absolute action mapping). ``hand="allegro"`` (twist actions): zero palm twist and the
+    normalised finger action of the open hand (finger joints 0 clipped into their limits); the
+    spec gives no [SP] warm start.
     """
     from vividex_envs import _vividex
     from vividex_envs.envs.relocate import env_kwargs
+
+    if hand == "allegro":
+        kw = env_kwargs(None, None, data_dir, "train", None, None, None, None, sim, hand="allegro")
+        lo, hi = np.asarray(_vividex.Simulator(data_dir=kw["data_dir"], hand="allegro").joint_ranges, dtype=np.float64).T
+        a = np.zeros(len(lo))
+        a[6:] = (np.clip(0.0, lo[6:], hi[6:]) - (lo[6:] + hi[6:]) / 2) / ((hi[6:] - lo[6:]) / 2)
+        return np.clip(a, -1.0, 1.0)
 
     kw = env_kwargs(None, None, data_dir, "train", None, "absolute", None, None, sim)
     sim_ = _vividex.Simulator(data_dir=kw["data_dir"], gym_adroit_xml=kw["gym_adroit_xml"], sim=sim)
@@ -119,7 +129,8 @@ def initial_action_mean(data_dir: str | os.PathLike | None, sim: dict[str, Any] 
     return np.clip(a, -1.0, 1.0)
 
 
-def make_model(preset: Preset, venv, seed: int, tensorboard_log: str | None, data_dir: str | None, device: str = "cpu"):
+def make_model(preset: Preset, venv, seed: int, tensorboard_log: str | None, data_dir: str | None, device: str = "cpu",
+               hand: str = "adroit"):
     """A fresh SB3 PPO for ``preset`` on ``venv``, with the preset's action-mean initialisation."""
     import torch as th
     from stable_baselines3 import PPO
@@ -151,7 +162,7 @@ def make_model(preset: Preset, venv, seed: int, tensorboard_log: str | None, dat
             net.weight.zero_()
             net.bias.zero_()
         else:
-            bias = initial_action_mean(data_dir, preset.sim)
+            bias = initial_action_mean(data_dir, preset.sim, hand)
             net.bias.copy_(th.as_tensor(bias, dtype=net.bias.dtype))
     if preset.normalize_observations:
         from vividex_envs.rl.normalize import install_statistics, observation_statistics
@@ -549,6 +560,11 @@ def train(
         env_kw = {**p.env_kwargs(), "object": object, "trajectory": _normalise_trajectory(trajectory), **extra}
         if "trajectory" in extra:
             env_kw["trajectory"] = _normalise_trajectory(extra["trajectory"])
+        if env_kw.get("hand") == "allegro" and "action_mode" not in extra:
+            # The presets' Adroit modes on the arm robot: absolute -> the upstream [SP] twist,
+            # residual -> relative (the same thing: reference + bounded offset).
+            env_kw["action_mode"] = {"absolute": "twist", "residual": "relative"}.get(env_kw["action_mode"],
+                                                                                     env_kw["action_mode"])
         data = resolve_data_dir(data_dir)
         stage = 0
         config = {}
@@ -610,7 +626,7 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
     else:
         for stale in ("eval.csv", "curriculum.csv", "best.zip", "best.json", "summary.json", "learning_curve.png"):
             (out / stale).unlink(missing_ok=True)
-        model = make_model(p, venv, seed, tb, data_s, device)
+        model = make_model(p, venv, seed, tb, data_s, device, hand=env_kw.get("hand", "adroit"))
         start = 0
         config = {
             "preset": p.to_dict(),
