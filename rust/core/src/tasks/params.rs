@@ -96,9 +96,9 @@ pub mod sapien {
     pub const YAW_RANGE: f64 = 15.0 * std::f64::consts::PI / 180.0;
     /// First stage with the yaw. Spec section 6 [SP].
     pub const YAW_FROM_STAGE: u8 = 2;
-    /// Goal relative to the object start (m): the Allegro references' relocate tails end 0.2 m
-    /// straight above the object's start (all 284 relocate files of `trajectories/allegro`); the
-    /// spec gives no [SP] goal distribution.
+    /// Goal offset from the object's start (x0, y0, 0) (m): the goal is (x0, y0, 0.2), where the
+    /// relocate tails of all 284 `trajectories/allegro/ycb-*.npz` end (0.2 m above the table,
+    /// over the start, to 3e-9 m); the spec gives no [SP] goal distribution.
     pub const GOAL_OFFSET: [f64; 3] = [0.0, 0.0, 0.2];
 }
 
