@@ -24,9 +24,12 @@ The last line is ``ratio_vs_mujoco: X`` = our single-env steps/s / MuJoCo peer s
 control steps); above 1 means ours is faster. The ``other load`` column is the CPU (in cores) that
 other processes used during each measurement: figures taken with it well above 0 are disturbed.
 
+* **ours, Allegro** (``--allegro``): the single env and the largest batch again with
+  ``hand="allegro"`` (UR5 + Allegro, 22-D twist actions, 50 ms control step), same sequence.
+
 Usage::
 
-    python benchmarks/env_throughput.py [--data DIR] [--repeats 3] [--seconds 4] [--num-envs 8 16]
+    python benchmarks/env_throughput.py [--data DIR] [--repeats 3] [--seconds 4] [--num-envs 8 16] [--allegro]
 """
 
 from __future__ import annotations
@@ -66,10 +69,12 @@ def timed_windows(step_fn, repeats: int, seconds: float, warmup: int = 20) -> li
     return rates
 
 
-def bench_single_env(data: str, sequence: str, repeats: int, seconds: float, seed: int) -> tuple[float, float]:
+def bench_single_env(data: str, sequence: str, repeats: int, seconds: float, seed: int,
+                     hand: str = "adroit") -> tuple[float, float]:
     """Our gym env, train mode, random actions: (steps/s, mean episode length)."""
-    env = gym.make("ViViDex-Relocate-v0", data_dir=data, trajectory=sequence, mode="train")
-    actions = np.random.default_rng(seed).uniform(-1, 1, (N_ACTIONS, 30)).astype(np.float32)
+    env = gym.make("ViViDex-Relocate-v0", data_dir=data, trajectory=sequence, mode="train", hand=hand)
+    n_act = env.action_space.shape[0]
+    actions = np.random.default_rng(seed).uniform(-1, 1, (N_ACTIONS, n_act)).astype(np.float32)
     env.reset(seed=seed)
     state = {"i": 0, "episodes": 0, "steps": 0}
 
@@ -88,10 +93,11 @@ def bench_single_env(data: str, sequence: str, repeats: int, seconds: float, see
 
 
 def bench_batch(data: str, sequence: str, num_envs: int, threads: int, repeats: int, seconds: float,
-                seed: int) -> float:
+                seed: int, hand: str = "adroit") -> float:
     """Our Rust batch, auto-reset: env steps/s."""
-    batch = make_batch(num_envs, seed=seed, num_threads=threads, data_dir=data, trajectory=sequence, mode="train")
-    actions = np.random.default_rng(seed).uniform(-1, 1, (N_ACTIONS // num_envs, num_envs, 30))
+    batch = make_batch(num_envs, seed=seed, num_threads=threads, data_dir=data, trajectory=sequence, mode="train",
+                       hand=hand)
+    actions = np.random.default_rng(seed).uniform(-1, 1, (N_ACTIONS // num_envs, num_envs, batch.action_size))
     batch.reset(None)
     state = {"i": 0}
 
@@ -149,6 +155,7 @@ def main() -> int:
     ap.add_argument("--peer", default=C.default_peer_path(), help="path of mujoco_peer.py")
     ap.add_argument("--cpu", type=int, default=0, help="CPU for the single-threaded runs (-1: no pinning)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--allegro", action="store_true", help="also measure hand='allegro' (single env, largest batch)")
     a = ap.parse_args()
     if a.repeats < 1 or a.seconds <= 0:
         ap.error("--repeats must be >= 1 and --seconds > 0")
@@ -177,13 +184,27 @@ def main() -> int:
         batch_rows.append((f"ours batched, {n} envs, {a.threads} threads", str(a.threads), rate, C.CONTROL_DT,
                            load.stop()))
 
+    allegro_rows = []
+    if a.allegro:
+        allegro_dt = 0.05  # [SP] 5 ms x 10
+        C.pin_current_thread(a.cpu)
+        load.start()
+        rate, ep = bench_single_env(a.data, a.sequence, a.repeats, a.seconds, a.seed, hand="allegro")
+        allegro_rows.append((f"ours allegro single env (mean episode {ep:.1f} steps)", "1", rate, allegro_dt, load.stop()))
+        C.unpin_current_thread()
+        n = max(a.num_envs)
+        load.start()
+        rate = bench_batch(a.data, a.sequence, n, a.threads, a.repeats, a.seconds, a.seed, hand="allegro")
+        allegro_rows.append((f"ours allegro batched, {n} envs, {a.threads} threads", str(a.threads), rate, allegro_dt,
+                             load.stop()))
+
     print(f"# single-threaded rows: {pinned}; 'other load' = CPU cores used by other processes meanwhile")
     print()
     hdr = (f"{'environment':<50}{'cores':>6}{'control dt':>12}{'steps/s':>9}{'wall ms/step':>14}"
            f"{'sim s/wall s':>14}{'other load':>12}")
     print(hdr)
     print("-" * len(hdr))
-    for label, cores, rate, dt, other in [single_row, *batch_rows, peer_row, gr_row]:
+    for label, cores, rate, dt, other in [single_row, *batch_rows, peer_row, gr_row, *allegro_rows]:
         print(f"{label:<50}{cores:>6}{1e3 * dt:>9.0f} ms{rate:>9.0f}{1e3 / rate:>14.3f}{rate * dt:>14.2f}"
               f"{other:>12.2f}")
     print()

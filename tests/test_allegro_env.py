@@ -180,3 +180,13 @@ def test_errors(data_dir):
         allegro(data_dir, reward={"variant": "physx"})
     with pytest.raises(FileNotFoundError, match="trajectory"):
         allegro(data_dir, trajectory="/nonexistent/file.npz")
+
+
+def test_render_draws_the_sapien_table(data_dir):
+    env = allegro(data_dir, render_mode="rgb_array", render_size=(64, 64))
+    env.reset(seed=0)
+    look_down = lambda x: {"pos": [x, -0.3, 1.0], "target": [x, -0.29, 0.0], "fovy": 20}  # noqa: E731
+    on = env.unwrapped.render_rgb(64, 64, look_down(0.9), show_marker=False)  # SAPIEN table only (x < 1.125)
+    off = env.unwrapped.render_rgb(64, 64, look_down(1.4), show_marker=False)  # beyond it
+    assert on.shape == (64, 64, 3)
+    assert np.abs(on[32, 32].astype(int) - off[32, 32].astype(int)).sum() > 30

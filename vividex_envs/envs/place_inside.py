@@ -59,6 +59,12 @@ class PlaceInsideEnv(_ContainerTaskEnv):
     Those of `ViViDex-Relocate-v0` (`object` defaults to `011_banana`; `trajectory` to the
     upstream place sequence when `data_dir` is set).
 
+    `hand="allegro"` raises `ValueError`: the SAPIEN version's pour and place references
+    (`trajectories/allegro/pour.npz`, `place.npz`) have no containers (spec section 8: their tails
+    only lift the object to 0.2 m), and this task's containers stand at MuJoCo-table positions
+    (tank at (-0.08, -0.1), big mug at (0.01, 0)), at or beyond the edge of the SAPIEN table
+    (x from 0 to 1.125 m) and away from the UR5's workspace there.
+
     ## Version History
     * v0: initial release.
     """

@@ -93,6 +93,12 @@ class PourEnv(_ContainerTaskEnv):
 
     Particles that do not fit below the mug's rim are a `ValueError` (e.g. 300 of radius 4 mm fit).
 
+    `hand="allegro"` raises `ValueError`: the SAPIEN version's pour and place references
+    (`trajectories/allegro/pour.npz`, `place.npz`) have no containers (spec section 8: their tails
+    only lift the object to 0.2 m), and this task's containers stand at MuJoCo-table positions
+    (tank at (-0.08, -0.1), big mug at (0.01, 0)), at or beyond the edge of the SAPIEN table
+    (x from 0 to 1.125 m) and away from the UR5's workspace there.
+
     ## Version History
     * v0: initial release.
     """

@@ -107,11 +107,9 @@ def env_kwargs(
 ) -> dict[str, Any]:
     """Keyword arguments of the Rust task, with paths resolved and defaults applied."""
     if hand not in HANDS:
-        raise ValueError(f"hand must be one of {HANDS}, got {hand!r}")
+        raise _vividex.UnknownNameError(f"unknown hand {hand!r}; known: {', '.join(HANDS)}")
     if action_mode is None:
         action_mode = ACTION_MODES[hand][0]
-    if action_mode not in ACTION_MODES[hand]:
-        raise ValueError(f"action_mode for hand={hand!r} must be one of {ACTION_MODES[hand]}, got {action_mode!r}")
     if mode not in ("train", "test"):
         raise ValueError(f"mode must be 'train' or 'test', got {mode!r}")
     if stage is None:
@@ -151,7 +149,8 @@ def env_kwargs(
 
 
 class RelocateEnv(gym.Env):
-    """Relocate an object to a goal position with the 30-DoF Adroit hand, imitating a reference.
+    """Relocate an object to a goal position with the 30-DoF Adroit hand (default) or the Allegro
+    hand on a UR5 arm (``hand="allegro"``, see "Allegro hand" below), imitating a reference.
 
     ## Description
     The relocate task of ViViDex (Chen et al., "ViViDex: Learning Vision-based Dexterous Manipulation
@@ -261,6 +260,7 @@ class RelocateEnv(gym.Env):
     | `render_mode` | `None` | `None` or `"rgb_array"`: `render()` returns an (H, W, 3) uint8 image |
     | `render_camera` | a view from the far side of the table | `"front"`, `"left"`, `"right"` (the upstream cameras) or a dict `{"pos", "quat" or "target", "fovy"}` |
     | `render_size` | `(480, 480)` | (width, height) of rendered images |
+    | `hand` | `"adroit"` | `"adroit"` (the MuJoCo version's hand, everything above) or `"allegro"` (the SAPIEN version's UR5 + Allegro, see below; needs `data_dir`) |
 
     ## Point-cloud observations
     With `obs_mode="pointcloud"` the observation is `Dict(agent_pos=Box((60,)), point_cloud=Box((N, C)))`
@@ -298,8 +298,73 @@ class RelocateEnv(gym.Env):
     clamp, mug, banana) and a built-in scripted reference are used, and the hand is
     gymnasium-robotics' Adroit with the upstream differences applied.
 
+    ## Allegro hand (`hand="allegro"`)
+    The robot and scene of ViViDex's SAPIEN version ([SP], spec sections 2, 3, 6; docs/allegro.md):
+    UR5 (6 joints) + Allegro (16 joints) from `<data_dir>/robots/ur5_allegro/ur5_allegro.urdf`,
+    base at (0.765, -0.09, 0), 5 ms x 10 substeps (20 Hz control), table 1.125 x 1.08 m centred at
+    (0.5625, 0), object density 1000 and friction 1.5. The reference is
+    `<data_dir>/trajectories/allegro/<sequence>.npz` (same sequence names as `trajectories/ycb`;
+    npz paths work too); its palm poses are augmented with the object and turned into arm joints
+    by IK at every reset. Relocate only: Pour / PlaceInside raise `ValueError` (the [SP] pour and
+    place references have no containers). State observations only (`obs_mode="state"`); `render()`
+    draws the SAPIEN table, the object and the hand's primitive shapes, not the arm.
+
+    Actions, `Box(-1, 1, (22,), float32)`, by `action_mode`:
+
+    | `action_mode` | 0-5 (arm) | 6-21 (Allegro joints 00..15) |
+    |---------------|-----------|------------------------------|
+    | `"twist"` (default, upstream [SP]) | palm twist (vx, vy, vz, wx, wy, wz) in the world x 1 m/s, 1 rad/s -> damped least squares (lambda 0.05) on the palm Jacobian, joint speeds clipped to pi rad/s, integrated over 50 ms from the previous targets | absolute targets, linear over the joint limits |
+    | `"joint"` | joint velocity a x pi rad/s integrated over 50 ms from the previous targets | absolute targets, linear over the joint limits |
+    | `"relative"` (alias `"residual"`) | reference joints + a x `residual_scale` rad (default 0.1) | reference + a x `residual_finger_scale` (default 0.25) x half range |
+
+    Zero `"relative"` actions replay the reference (its arm joints by IK). PD drives: arm 2e5
+    Nm/rad with 4e4 Nms/rad damping, fingers 200 / 60 (spec section 3); the arm lags a moving target
+    by damping / stiffness = 0.2 s (4 control steps).
+
+    Observation, `Box(-inf, inf, (392,), float32)` (upstream [SP]: 393; its layout is not in the
+    spec), the Adroit vector's layout with the arm robot's bodies (`ALLEGRO_OBSERVATION_LAYOUT`,
+    `observation_slices("allegro")`):
+
+    | Slice | Size | Observation |
+    |-------|------|-------------|
+    | 0:22 | 22 | robot joint positions (6 UR5, 16 Allegro) |
+    | 22:28 | 6 | object position and rotation vector relative to the episode start |
+    | 28:91 | 63 | world positions of 21 hand bodies: palm, links 00..15, tips of thumb, index, middle, ring |
+    | 91:94 | 3 | object centre of mass |
+    | 94:178 | 84 | quaternions (wxyz) of the 21 bodies |
+    | 178:182 | 4 | object quaternion (wxyz) |
+    | 182:204 | 22 | robot joint velocities |
+    | 204:210 | 6 | object linear and angular velocity |
+    | 210:336 | 126 | linear and angular velocities of the 21 bodies |
+    | 336:342 | 6 | object linear and angular velocity |
+    | 342:363 | 21 | reference object pose (quat wxyz, position) 1, 5 and 10 steps ahead |
+    | 363:366 | 3 | palm origin - object COM |
+    | 366:378 | 12 | 4 fingertips (thumb, index, middle, ring) - object COM |
+    | 378:381 | 3 | palm origin - goal |
+    | 381:384 | 3 | object COM - goal |
+    | 384:392 | 8 | sin and cos of (1, 4, 6, 8) x reference phase |
+
+    Start, randomisation, goal ([SP] spec section 6): the arm at the upstream UR5 pose (89, -116,
+    147, -31, 89, 90) deg, fingers at 0 (`hand_init="zero"`) or the pre-grasp window's first frame
+    (`"reference"`); object at (0.35, 0.35) at stage 0, x and y U(0.3, 0.4) from stage 1, yaw
+    U(-15, 15) deg from stage 2; goal at (x0, y0, 0.2), where the references' own tails end.
+
+    Rewards: the shared reward above with palm + 4 fingertips as the tracked points, and the
+    contact term over the [SP] contact groups (thumb, index, middle, ring: each finger's links and
+    tip; palm), at most 2.5. The pre-grasp window is the last 15 frames up to `pregrasp_step`
+    (fewer when the reference has fewer). `reward={"variant": "sapien"}` selects the SAPIEN
+    reward (spec section 2): pre-grasp error over the 4 fingertips, hand term not gated, plus
+    `reward_penalty` = -1e3 e^2 - 0.01 sum clip(qvel, -1, 1)^2 (e: distance between the palm the
+    drive targets ask for and the measured palm), every term / 10; train-mode termination on
+    pre-grasp failure (error >= 5 cm at its last step), object error >= 15 cm, or lost contact
+    after the pre-grasp. Other `reward` keys override the variant's values. Info adds
+    `tracking_error` (e) and `reward_penalty` (0 with the shared reward).
+
+    Without `data_dir` (or `VIVIDEX_DATA`) `hand="allegro"` raises `FileNotFoundError`: the UR5 of
+    the URDF is a calibrated instance and there is no built-in copy.
+
     ## Version History
-    * v0: initial release.
+    * v0: initial release; `hand="allegro"` added.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 40}

@@ -6,7 +6,8 @@
 //! * Hand: upstream renders the hand's visual meshes (`D_Vizual`) and hides its collision geoms
 //!   (spec section 5); [`HandGeometry::Visual`] does the same and falls back to the collision
 //!   shapes when a visual mesh file cannot be read.
-//! * Table: the 0.9 x 0.9 x 0.05 box with its top at z = 0 (RGB only; depth never needs it,
+//! * Table: the scene's table box (`SimConfig`: [MJ] 0.9 x 0.9, [SP] 1.125 x 1.08), 5 cm thick,
+//!   top at z = 0 (RGB only; depth never needs it,
 //!   see [`crate::render::pointcloud`]).
 //! * Goal marker: a sphere, drawn translucent in RGB images, never seen by the depth cameras.
 
@@ -155,10 +156,12 @@ impl SceneGeometry {
             HandGeometry::Collision => hand_parts(scene, HandGeometry::Collision, hand_cell)?,
         };
         parts.extend(hand_parts);
-        // Table ([MJ] table.xml: box 0.9 x 0.9 x 0.05, top at z = 0).
-        let table = tessellate_geom(&GeomShape::Box { half_extents: Vector3::new(0.45, 0.45, 0.025) })?.unwrap();
+        // The scene's table, 5 cm thick, top at z = 0 ([MJ] table.xml: 0.9 x 0.9 at the origin;
+        // [SP] 1.125 x 1.08 at (0.5625, 0): `SimConfig`).
+        let ([hx, hy], [cx, cy]) = (scene.config.table_half_extents, scene.config.table_center);
+        let table = tessellate_geom(&GeomShape::Box { half_extents: Vector3::new(hx, hy, 0.025) })?.unwrap();
         let mut t = part("table", table, Attachment::World, Label::Table, TABLE_COLOUR);
-        t.local = Isometry3::translation(0.0, 0.0, -0.025);
+        t.local = Isometry3::translation(cx, cy, -0.025);
         parts.push(t);
         // Goal marker.
         let marker = tessellate_geom(&GeomShape::Sphere { radius: MARKER_RADIUS })?.unwrap();

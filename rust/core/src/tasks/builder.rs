@@ -199,7 +199,7 @@ fn build_allegro_assets(spec: &EnvSpec) -> Result<Assets> {
         return Err(VividexError::Value(format!(
             "hand 'allegro' supports the relocate task only, not '{}': the SAPIEN version's pour and place references \
              (trajectories/allegro/pour.npz, place.npz) have no containers (spec section 8) and the tank / mug of \
-             this task stand at MuJoCo-table positions the UR5 on the SAPIEN table does not reach",
+             this task stand at MuJoCo-table positions (tank at (-0.08, -0.1)), at or beyond the edge of the SAPIEN table",
             kind.name()
         )));
     }
