@@ -248,7 +248,7 @@ class RelocateEnv(gym.Env):
     | `data_dir` | `$VIVIDEX_DATA`, else built-in | a directory in the object_sim layout |
     | `mode` | `"train"` | `"train"` (early termination) or `"test"` (fixed length) |
     | `stage` | 0 in train, 2 in test | augmentation stage |
-    | `action_mode` | `"absolute"` | `"absolute"` (upstream) or `"residual"` |
+    | `action_mode` | `"absolute"` (Allegro: `"twist"`) | `"absolute"` (upstream) or `"residual"`; Allegro: `"twist"`, `"joint"`, `"relative"` (= `"residual"`), see below |
     | `residual_scale` | 0.1 | bound of root and wrist residuals, fraction of each half range |
     | `residual_finger_scale` | 0.75 | bound of finger residuals, fraction of each half range |
     | `hand_init` | `"zero"` | where the hand starts: `"zero"` (all joints 0, upstream) or `"reference"` (the first frame of the episode's pre-grasp window, ours: the root servos then follow the reference instead of jumping to it) |
