@@ -190,3 +190,13 @@ def test_render_draws_the_sapien_table(data_dir):
     off = env.unwrapped.render_rgb(64, 64, look_down(1.4), show_marker=False)  # beyond it
     assert on.shape == (64, 64, 3)
     assert np.abs(on[32, 32].astype(int) - off[32, 32].astype(int)).sum() > 30
+
+
+def test_upstream_warm_start_of_the_arm_robot(data_dir):
+    from vividex_envs.rl.train_state import initial_action_mean
+
+    a = initial_action_mean(data_dir, None, hand="allegro")
+    assert a.shape == (22,) and np.all(a[:6] == 0.0)  # zero palm twist
+    # The open hand (finger joints 0, clipped into the limits) as normalised absolute finger targets.
+    lo, hi = np.asarray(_vividex.Simulator(data_dir=str(data_dir), hand="allegro").joint_ranges).T
+    np.testing.assert_allclose(lo[6:] + (a[6:] + 1) / 2 * (hi[6:] - lo[6:]), np.clip(0.0, lo[6:], hi[6:]), atol=1e-12)

@@ -895,3 +895,75 @@ pub fn compute_reward(e: &Evaluation, r: &RewardParams) -> RewardTerms {
     }
     t
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn observation_sizes_of_both_hands() {
+        assert_eq!(observation_size(30, 16, 5), 346);
+        assert_eq!(observation_size(22, 21, 4), 392);
+    }
+
+    #[test]
+    fn action_modes_per_hand() {
+        assert_eq!(ActionMode::parse_for(Hand::Adroit, "absolute", None, None).unwrap(), ActionMode::Absolute);
+        assert_eq!(ActionMode::parse_for(Hand::Allegro, "twist", None, None).unwrap(), ActionMode::Arm(ArmActionMode::Twist));
+        assert_eq!(ActionMode::parse_for(Hand::Allegro, "joint", None, None).unwrap(), ActionMode::Arm(ArmActionMode::Joint));
+        let (a, f) = DEFAULT_RELATIVE_BOUNDS;
+        for name in ["relative", "residual"] {
+            assert_eq!(
+                ActionMode::parse_for(Hand::Allegro, name, None, None).unwrap(),
+                ActionMode::Arm(ArmActionMode::Relative { arm_bound: a, finger_bound: f })
+            );
+        }
+        assert_eq!(
+            ActionMode::parse_for(Hand::Allegro, "relative", Some(0.3), Some(0.5)).unwrap(),
+            ActionMode::Arm(ArmActionMode::Relative { arm_bound: 0.3, finger_bound: 0.5 })
+        );
+        assert!(ActionMode::parse_for(Hand::Allegro, "absolute", None, None).unwrap_err().to_string().contains("twist"));
+        assert!(ActionMode::parse_for(Hand::Adroit, "twist", None, None).is_err());
+        assert!(ActionMode::parse_for(Hand::Allegro, "relative", Some(-1.0), None).is_err());
+    }
+
+    fn manipulation_eval() -> Evaluation {
+        Evaluation {
+            stage: Stage::Manipulation as u8,
+            robot_object_contact: true,
+            fingertip_contacts: [true, true, false, false, true],
+            object_error: 0.02,
+            hand_error: 0.03,
+            tracking_error: 0.01,
+            qvel_clipped_sq: 2.0,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn sapien_reward_adds_penalties_drops_the_hand_gate_and_divides_by_ten() {
+        let e = manipulation_eval();
+        let mj = compute_reward(&e, &RewardParams::default());
+        assert_eq!(mj.penalty, 0.0);
+        assert_eq!(mj.hand, 0.0, "[MJ] gates the hand term at 1 cm object error");
+        assert_eq!(mj.total, mj.contact + mj.object + mj.lift + mj.hand);
+        let sp = compute_reward(&e, &RewardParams::sapien());
+        assert!((sp.penalty - (-1e3 * 0.01f64.powi(2) - 0.01 * 2.0) / 10.0).abs() < 1e-15);
+        assert!((sp.hand - 4.0 * (-10.0f64 * 0.03).exp() / 10.0).abs() < 1e-12);
+        assert!((sp.contact - mj.contact / 10.0).abs() < 1e-15 && (sp.object - mj.object / 10.0).abs() < 1e-12);
+        assert!((sp.total - (sp.contact + sp.object + sp.lift + sp.hand + sp.penalty)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn sapien_scene_constants_give_the_spec_ranges() {
+        let p = TaskParams::relocate_sapien();
+        let lo = p.init_x + p.x_jitter.0;
+        let hi = p.init_x + p.x_jitter.1;
+        assert!((lo - 0.3).abs() < 1e-12 && (hi - 0.4).abs() < 1e-12);
+        assert!((p.init_y + p.y_range.0 - 0.3).abs() < 1e-12 && (p.init_y + p.y_range.1 - 0.4).abs() < 1e-12);
+        assert_eq!((p.y_from_stage, p.yaw_from_stage, p.pregrasp_steps), (1, 2, Some(15)));
+        assert!((p.yaw_range.to_degrees() - 15.0).abs() < 1e-12);
+        let r = RewardParams::sapien();
+        assert!(!r.gate_hand_term && r.object_termination_err == 0.15 && r.variant == RewardVariant::Sapien);
+    }
+}
