@@ -200,3 +200,12 @@ def test_upstream_warm_start_of_the_arm_robot(data_dir):
     # The open hand (finger joints 0, clipped into the limits) as normalised absolute finger targets.
     lo, hi = np.asarray(_vividex.Simulator(data_dir=str(data_dir), hand="allegro").joint_ranges).T
     np.testing.assert_allclose(lo[6:] + (a[6:] + 1) / 2 * (hi[6:] - lo[6:]), np.clip(0.0, lo[6:], hi[6:]), atol=1e-12)
+
+
+def test_pickle_keeps_the_hand(data_dir):
+    import pickle
+
+    env = allegro(data_dir, action_mode="joint").unwrapped
+    again = pickle.loads(pickle.dumps(env))
+    assert again.hand == "allegro" and again._kwargs["action_mode"] == "joint"
+    np.testing.assert_array_equal(env.reset(seed=4)[0], again.reset(seed=4)[0])
