@@ -30,6 +30,7 @@ class TaskEnv:
         task_options: dict[str, Any] | None = None,
         obs_mode: str = "state",
         point_cloud: dict[str, Any] | None = None,
+        hand: str = "adroit",
     ) -> None: ...
     @property
     def obs_mode(self) -> str: ...
@@ -98,6 +99,7 @@ class BatchEnv:
         task_options: dict[str, Any] | None = None,
         obs_mode: str = "state",
         point_cloud: dict[str, Any] | None = None,
+        hand: str = "adroit",
     ) -> None: ...
     @property
     def obs_mode(self) -> str: ...
