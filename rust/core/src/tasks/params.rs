@@ -69,8 +69,12 @@ impl RewardVariant {
     }
 }
 
-/// Every constant of the SAPIEN version ([SP], `MoreanP/vividex_sapien`, UR5 + Allegro) that
-/// differs from the MuJoCo one, as `shared/spec/vividex-reference.md` gives them.
+/// Every task constant of the SAPIEN version ([SP], `MoreanP/vividex_sapien`, UR5 + Allegro) that
+/// differs from the MuJoCo one, as `shared/spec/vividex-reference.md` gives them. The robot's and
+/// the scene's stay with them, each citing the spec too: drives, start pose and base in
+/// `model::ur5_allegro` (sections 3, 6), object material in `model::hand::SAPIEN_OBJECT_MATERIAL`
+/// (section 6), time step and table in `sim::SimConfig::sapien` (sections 3, 6), twist scales in
+/// `tasks::arm_action` and the DLS constants in `model::ik` (section 3).
 pub mod sapien {
     /// Pre-grasp window length (control steps), fixed. Spec section 2 [SP]. (The Adroit window
     /// starts at the first frame with ARTz > 0, a joint the arm robot does not have, so the
