@@ -114,7 +114,8 @@ def initial_action_mean(data_dir: str | os.PathLike | None, sim: dict[str, Any] 
 
     if hand == "allegro":
         kw = env_kwargs(None, None, data_dir, "train", None, None, None, None, sim, hand="allegro")
-        lo, hi = np.asarray(_vividex.Simulator(data_dir=kw["data_dir"], hand="allegro").joint_ranges, dtype=np.float64).T
+        sim_ = _vividex.Simulator(data_dir=kw["data_dir"], hand="allegro")
+        lo, hi = np.asarray(sim_.joint_ranges, dtype=np.float64).T
         a = np.zeros(len(lo))
         a[6:] = (np.clip(0.0, lo[6:], hi[6:]) - (lo[6:] + hi[6:]) / 2) / ((hi[6:] - lo[6:]) / 2)
         return np.clip(a, -1.0, 1.0)
