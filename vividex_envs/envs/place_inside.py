@@ -59,6 +59,12 @@ class PlaceInsideEnv(_ContainerTaskEnv):
     Those of `ViViDex-Relocate-v0` (`object` defaults to `011_banana`; `trajectory` to the
     upstream place sequence when `data_dir` is set).
 
+    `hand="allegro"` raises `ValueError`: the SAPIEN version's pour and place references
+    (`trajectories/allegro/pour.npz`, `place.npz`) have no containers (spec section 8: their tails
+    only lift the object to 0.2 m), and this task's containers stand at MuJoCo-table positions
+    (tank at (-0.08, -0.1), big mug at (0.01, 0)), at or beyond the edge of the SAPIEN table
+    (x from 0 to 1.125 m) and away from the UR5's workspace there.
+
     ## Version History
     * v0: initial release.
     """
@@ -72,7 +78,7 @@ class PlaceInsideEnv(_ContainerTaskEnv):
         data_dir: str | os.PathLike | None = None,
         mode: str = "train",
         stage: int | None = None,
-        action_mode: str = "absolute",
+        action_mode: str | None = None,
         residual_scale: float | None = None,
         residual_finger_scale: float | None = None,
         grasp_squeeze: float = 0.0,
@@ -84,12 +90,14 @@ class PlaceInsideEnv(_ContainerTaskEnv):
         point_cloud: dict[str, Any] | None = None,
         render_camera: str | dict[str, Any] | None = None,
         render_size: tuple[int, int] = (480, 480),
+        hand: str = "adroit",
     ) -> None:
         self._init_common(
             None, object=object, trajectory=trajectory, data_dir=data_dir, mode=mode, stage=stage,
             action_mode=action_mode, residual_scale=residual_scale, residual_finger_scale=residual_finger_scale,
             grasp_squeeze=grasp_squeeze, reward=reward, sim=sim, render_mode=render_mode, hand_init=hand_init,
             obs_mode=obs_mode, point_cloud=point_cloud, render_camera=render_camera, render_size=render_size,
+            hand=hand,
         )
 
 

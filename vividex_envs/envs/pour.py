@@ -93,6 +93,12 @@ class PourEnv(_ContainerTaskEnv):
 
     Particles that do not fit below the mug's rim are a `ValueError` (e.g. 300 of radius 4 mm fit).
 
+    `hand="allegro"` raises `ValueError`: the SAPIEN version's pour and place references
+    (`trajectories/allegro/pour.npz`, `place.npz`) have no containers (spec section 8: their tails
+    only lift the object to 0.2 m), and this task's containers stand at MuJoCo-table positions
+    (tank at (-0.08, -0.1), big mug at (0.01, 0)), at or beyond the edge of the SAPIEN table
+    (x from 0 to 1.125 m) and away from the UR5's workspace there.
+
     ## Version History
     * v0: initial release.
     """
@@ -106,7 +112,7 @@ class PourEnv(_ContainerTaskEnv):
         data_dir: str | os.PathLike | None = None,
         mode: str = "train",
         stage: int | None = None,
-        action_mode: str = "absolute",
+        action_mode: str | None = None,
         residual_scale: float | None = None,
         residual_finger_scale: float | None = None,
         grasp_squeeze: float = 0.0,
@@ -118,6 +124,7 @@ class PourEnv(_ContainerTaskEnv):
         point_cloud: dict[str, Any] | None = None,
         render_camera: str | dict[str, Any] | None = None,
         render_size: tuple[int, int] = (480, 480),
+        hand: str = "adroit",
         particle_count: int | None = None,
         particle_radius: float | None = None,
     ) -> None:
@@ -128,6 +135,7 @@ class PourEnv(_ContainerTaskEnv):
             action_mode=action_mode, residual_scale=residual_scale, residual_finger_scale=residual_finger_scale,
             grasp_squeeze=grasp_squeeze, reward=reward, sim=sim, render_mode=render_mode, hand_init=hand_init,
             obs_mode=obs_mode, point_cloud=point_cloud, render_camera=render_camera, render_size=render_size,
+            hand=hand,
         )
 
 

@@ -1,4 +1,5 @@
-"""ViViDex-Relocate-v0: move a YCB object to a goal with the Adroit hand, guided by a human video."""
+"""ViViDex-Relocate-v0: move a YCB object to a goal with the Adroit hand (or the Allegro hand on a
+UR5 arm, ``hand="allegro"``), guided by a human video."""
 
 from __future__ import annotations
 
@@ -34,6 +35,33 @@ OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = (
 )
 
 
+#: Slices of the 392-D state observation with ``hand="allegro"`` (UR5 + Allegro, 22 joints; the
+#: 21 observed bodies are the palm, links 00..15 and the 4 tips; 4 fingertip sites), same order.
+ALLEGRO_OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("robot_qpos", 22),
+    ("object_qpos", 6),
+    ("point_positions", 63),
+    ("object_com", 3),
+    ("point_quaternions", 84),
+    ("object_quaternion", 4),
+    ("robot_qvel", 22),
+    ("object_qvel", 6),
+    ("point_velocities", 126),
+    ("object_velocity", 6),
+    ("future_object_poses", 21),
+    ("grasp_minus_object", 3),
+    ("fingertips_minus_object", 12),
+    ("grasp_minus_goal", 3),
+    ("object_minus_goal", 3),
+    ("phase_sin", 4),
+    ("phase_cos", 4),
+)
+
+#: The robots of ``hand`` and the action modes of each (the first is the default).
+HANDS = ("adroit", "allegro")
+ACTION_MODES = {"adroit": ("absolute", "residual"), "allegro": ("twist", "joint", "relative", "residual")}
+
+
 #: Observation modes (``obs_mode``): the state vector, or a Dict with point clouds.
 OBS_MODES = ("state", "pointcloud", "state+pointcloud")
 
@@ -51,10 +79,10 @@ def observation_space_for(task: Any) -> spaces.Space:
     return spaces.Dict(d)
 
 
-def observation_slices() -> dict[str, slice]:
-    """Name -> slice of the state observation."""
+def observation_slices(hand: str = "adroit") -> dict[str, slice]:
+    """Name -> slice of the state observation of ``hand`` ("adroit" or "allegro")."""
     out, start = {}, 0
-    for name, size in OBSERVATION_LAYOUT:
+    for name, size in (ALLEGRO_OBSERVATION_LAYOUT if hand == "allegro" else OBSERVATION_LAYOUT):
         out[name] = slice(start, start + size)
         start += size
     return out
@@ -66,7 +94,7 @@ def env_kwargs(
     data_dir: str | os.PathLike | None,
     mode: str,
     stage: int | None,
-    action_mode: str,
+    action_mode: str | None,
     residual_scale: float | None,
     reward: dict[str, Any] | None,
     sim: dict[str, Any] | None,
@@ -75,8 +103,13 @@ def env_kwargs(
     hand_init: str = "zero",
     task: str = "relocate",
     task_options: dict[str, Any] | None = None,
+    hand: str = "adroit",
 ) -> dict[str, Any]:
     """Keyword arguments of the Rust task, with paths resolved and defaults applied."""
+    if hand not in HANDS:
+        raise _vividex.UnknownNameError(f"unknown hand {hand!r}; known: {', '.join(HANDS)}")
+    if action_mode is None:
+        action_mode = ACTION_MODES[hand][0]
     if mode not in ("train", "test"):
         raise ValueError(f"mode must be 'train' or 'test', got {mode!r}")
     if stage is None:
@@ -84,7 +117,13 @@ def env_kwargs(
     if stage not in (0, 1, 2):
         raise ValueError(f"stage must be 0, 1 or 2, got {stage!r}")
     data = resolve_data_dir(data_dir)
-    gym_xml = gymnasium_robotics_adroit_xml()
+    if hand == "allegro" and data is None:
+        raise FileNotFoundError(
+            "hand='allegro' needs the data directory (robots/ur5_allegro/ur5_allegro.urdf and "
+            "trajectories/allegro): pass data_dir or set VIVIDEX_DATA. There is no built-in copy: the UR5 "
+            "of that URDF is a calibrated instance (docs/allegro.md)"
+        )
+    gym_xml = gymnasium_robotics_adroit_xml() if hand == "adroit" else None
     if data is None and gym_xml is None:
         raise FileNotFoundError(
             "no Adroit hand model: install gymnasium-robotics or pass data_dir / set VIVIDEX_DATA"
@@ -105,11 +144,13 @@ def env_kwargs(
         reward=reward,
         sim=sim,
         task_options=task_options,
+        hand=hand,
     )
 
 
 class RelocateEnv(gym.Env):
-    """Relocate an object to a goal position with the 30-DoF Adroit hand, imitating a reference.
+    """Relocate an object to a goal position with the 30-DoF Adroit hand (default) or the Allegro
+    hand on a UR5 arm (``hand="allegro"``, see "Allegro hand" below), imitating a reference.
 
     ## Description
     The relocate task of ViViDex (Chen et al., "ViViDex: Learning Vision-based Dexterous Manipulation
@@ -207,7 +248,7 @@ class RelocateEnv(gym.Env):
     | `data_dir` | `$VIVIDEX_DATA`, else built-in | a directory in the object_sim layout |
     | `mode` | `"train"` | `"train"` (early termination) or `"test"` (fixed length) |
     | `stage` | 0 in train, 2 in test | augmentation stage |
-    | `action_mode` | `"absolute"` | `"absolute"` (upstream) or `"residual"` |
+    | `action_mode` | `"absolute"` (Allegro: `"twist"`) | `"absolute"` (upstream) or `"residual"`; Allegro: `"twist"`, `"joint"`, `"relative"` (= `"residual"`), see below |
     | `residual_scale` | 0.1 | bound of root and wrist residuals, fraction of each half range |
     | `residual_finger_scale` | 0.75 | bound of finger residuals, fraction of each half range |
     | `hand_init` | `"zero"` | where the hand starts: `"zero"` (all joints 0, upstream) or `"reference"` (the first frame of the episode's pre-grasp window, ours: the root servos then follow the reference instead of jumping to it) |
@@ -219,6 +260,7 @@ class RelocateEnv(gym.Env):
     | `render_mode` | `None` | `None` or `"rgb_array"`: `render()` returns an (H, W, 3) uint8 image |
     | `render_camera` | a view from the far side of the table | `"front"`, `"left"`, `"right"` (the upstream cameras) or a dict `{"pos", "quat" or "target", "fovy"}` |
     | `render_size` | `(480, 480)` | (width, height) of rendered images |
+    | `hand` | `"adroit"` | `"adroit"` (the MuJoCo version's hand, everything above) or `"allegro"` (the SAPIEN version's UR5 + Allegro, see below; needs `data_dir`) |
 
     ## Point-cloud observations
     With `obs_mode="pointcloud"` the observation is `Dict(agent_pos=Box((60,)), point_cloud=Box((N, C)))`
@@ -258,8 +300,73 @@ class RelocateEnv(gym.Env):
     clamp, mug, banana) and a built-in scripted reference are used, and the hand is
     gymnasium-robotics' Adroit with the upstream differences applied.
 
+    ## Allegro hand (`hand="allegro"`)
+    The robot and scene of ViViDex's SAPIEN version ([SP], spec sections 2, 3, 6; docs/allegro.md):
+    UR5 (6 joints) + Allegro (16 joints) from `<data_dir>/robots/ur5_allegro/ur5_allegro.urdf`,
+    base at (0.765, -0.09, 0), 5 ms x 10 substeps (20 Hz control), table 1.125 x 1.08 m centred at
+    (0.5625, 0), object density 1000 and friction 1.5. The reference is
+    `<data_dir>/trajectories/allegro/<sequence>.npz` (same sequence names as `trajectories/ycb`;
+    npz paths work too); its palm poses are augmented with the object and turned into arm joints
+    by IK at every reset. Relocate only: Pour / PlaceInside raise `ValueError` (the [SP] pour and
+    place references have no containers). State observations only (`obs_mode="state"`); `render()`
+    draws the SAPIEN table, the object and the hand's primitive shapes, not the arm.
+
+    Actions, `Box(-1, 1, (22,), float32)`, by `action_mode`:
+
+    | `action_mode` | 0-5 (arm) | 6-21 (Allegro joints 00..15) |
+    |---------------|-----------|------------------------------|
+    | `"twist"` (default, upstream [SP]) | palm twist (vx, vy, vz, wx, wy, wz) in the world x 1 m/s, 1 rad/s -> damped least squares (lambda 0.05) on the palm Jacobian, joint speeds clipped to pi rad/s, integrated over 50 ms from the previous targets | absolute targets, linear over the joint limits |
+    | `"joint"` | joint velocity a x pi rad/s integrated over 50 ms from the previous targets | absolute targets, linear over the joint limits |
+    | `"relative"` (alias `"residual"`) | reference joints + a x `residual_scale` rad (default 0.1) | reference + a x `residual_finger_scale` (default 0.25) x half range |
+
+    Zero `"relative"` actions replay the reference (its arm joints by IK). PD drives: arm 2e5
+    Nm/rad with 4e4 Nms/rad damping, fingers 200 / 60 (spec section 3); the arm lags a moving target
+    by damping / stiffness = 0.2 s (4 control steps).
+
+    Observation, `Box(-inf, inf, (392,), float32)` (upstream [SP]: 393; its layout is not in the
+    spec), the Adroit vector's layout with the arm robot's bodies (`ALLEGRO_OBSERVATION_LAYOUT`,
+    `observation_slices("allegro")`):
+
+    | Slice | Size | Observation |
+    |-------|------|-------------|
+    | 0:22 | 22 | robot joint positions (6 UR5, 16 Allegro) |
+    | 22:28 | 6 | object position and rotation vector relative to the episode start |
+    | 28:91 | 63 | world positions of 21 hand bodies: palm, links 00..15, tips of thumb, index, middle, ring |
+    | 91:94 | 3 | object centre of mass |
+    | 94:178 | 84 | quaternions (wxyz) of the 21 bodies |
+    | 178:182 | 4 | object quaternion (wxyz) |
+    | 182:204 | 22 | robot joint velocities |
+    | 204:210 | 6 | object linear and angular velocity |
+    | 210:336 | 126 | linear and angular velocities of the 21 bodies |
+    | 336:342 | 6 | object linear and angular velocity |
+    | 342:363 | 21 | reference object pose (quat wxyz, position) 1, 5 and 10 steps ahead |
+    | 363:366 | 3 | palm origin - object COM |
+    | 366:378 | 12 | 4 fingertips (thumb, index, middle, ring) - object COM |
+    | 378:381 | 3 | palm origin - goal |
+    | 381:384 | 3 | object COM - goal |
+    | 384:392 | 8 | sin and cos of (1, 4, 6, 8) x reference phase |
+
+    Start, randomisation, goal ([SP] spec section 6): the arm at the upstream UR5 pose (89, -116,
+    147, -31, 89, 90) deg, fingers at 0 (`hand_init="zero"`) or the pre-grasp window's first frame
+    (`"reference"`); object at (0.35, 0.35) at stage 0, x and y U(0.3, 0.4) from stage 1, yaw
+    U(-15, 15) deg from stage 2; goal at (x0, y0, 0.2), where the references' own tails end.
+
+    Rewards: the shared reward above with palm + 4 fingertips as the tracked points, and the
+    contact term over the [SP] contact groups (thumb, index, middle, ring: each finger's links and
+    tip; palm), at most 2.5. The pre-grasp window is the last 15 frames up to `pregrasp_step`
+    (fewer when the reference has fewer). `reward={"variant": "sapien"}` selects the SAPIEN
+    reward (spec section 2): pre-grasp error over the 4 fingertips, hand term not gated, plus
+    `reward_penalty` = -1e3 e^2 - 0.01 sum clip(qvel, -1, 1)^2 (e: distance between the palm the
+    drive targets ask for and the measured palm), every term / 10; train-mode termination on
+    pre-grasp failure (error >= 5 cm at its last step), object error >= 15 cm, or lost contact
+    after the pre-grasp. Other `reward` keys override the variant's values. Info adds
+    `tracking_error` (e) and `reward_penalty` (0 with the shared reward).
+
+    Without `data_dir` (or `VIVIDEX_DATA`) `hand="allegro"` raises `FileNotFoundError`: the UR5 of
+    the URDF is a calibrated instance and there is no built-in copy.
+
     ## Version History
-    * v0: initial release.
+    * v0: initial release; `hand="allegro"` added.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 40}
@@ -273,7 +380,7 @@ class RelocateEnv(gym.Env):
         data_dir: str | os.PathLike | None = None,
         mode: str = "train",
         stage: int | None = None,
-        action_mode: str = "absolute",
+        action_mode: str | None = None,
         residual_scale: float | None = None,
         residual_finger_scale: float | None = None,
         grasp_squeeze: float = 0.0,
@@ -285,16 +392,20 @@ class RelocateEnv(gym.Env):
         point_cloud: dict[str, Any] | None = None,
         render_camera: str | dict[str, Any] | None = None,
         render_size: tuple[int, int] = (480, 480),
+        hand: str = "adroit",
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
+        if hand == "allegro" and obs_mode != "state":
+            raise ValueError("hand='allegro' has the state observation only (obs_mode='state'): the point-cloud "
+                             "hand frames and meshes are the Adroit hand's")
         self.render_mode = render_mode
         self._render = {"camera": render_camera, "width": int(render_size[0]), "height": int(render_size[1])}
         self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,
                                   residual_finger_scale, grasp_squeeze, hand_init, task=self.TASK,
-                                  task_options=getattr(self, "_task_options", None))
+                                  task_options=getattr(self, "_task_options", None), hand=hand)
         self._vision = {"obs_mode": obs_mode, "point_cloud": point_cloud}
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0, **self._vision)
         n_act = self._task.action_size
@@ -342,7 +453,7 @@ class RelocateEnv(gym.Env):
         return self._task.fused_point_cloud()
 
     def reference_actions(self) -> np.ndarray:
-        """Actions (horizon, 30) that replay this episode's augmented reference in the current action mode."""
+        """Actions (horizon, 30 Adroit / 22 Allegro) that replay this episode's augmented reference in the current action mode."""
         return self._task.reference_actions()
 
     def episode_reference(self) -> dict[str, Any]:
@@ -356,6 +467,11 @@ class RelocateEnv(gym.Env):
     @property
     def stage(self) -> int:
         return self._task.stage
+
+    @property
+    def hand(self) -> str:
+        """The robot: ``"adroit"`` or ``"allegro"``."""
+        return self._kwargs["hand"]
 
     @property
     def object_id(self) -> str:
@@ -378,7 +494,8 @@ class RelocateEnv(gym.Env):
             object=k["object"], trajectory=k["trajectory"], data_dir=k["data_dir"], mode=k["mode"],
             stage=k["stage"], action_mode=k["action_mode"], residual_scale=k["residual_scale"],
             residual_finger_scale=k["residual_finger_scale"], grasp_squeeze=k["grasp_squeeze"],
-            reward=k["reward"], sim=k["sim"], hand_init=k.get("hand_init", "zero"), render_mode=state.get("render_mode"),
+            reward=k["reward"], sim=k["sim"], hand_init=k.get("hand_init", "zero"), hand=k.get("hand", "adroit"),
+            render_mode=state.get("render_mode"),
             render_camera=state.get("render", {}).get("camera"),
             render_size=(state.get("render", {}).get("width", 480), state.get("render", {}).get("height", 480)),
             **state.get("vision", {}),
