@@ -130,13 +130,34 @@ pub fn default_sequence(object_id: &str) -> Option<&'static str> {
     }
 }
 
+/// Sets the ranges of the Adroit root slides (ARTx, ARTy, ARTz): joint limits (in the qpos
+/// table and in the body tree the scene is built from) and the control ranges of their servos.
+fn widen_root_slides(robot: &mut Robot, ranges: &[(f64, f64); 3]) -> Result<()> {
+    for (name, range) in ["ARTx", "ARTy", "ARTz"].iter().zip(ranges) {
+        let j = robot.joint_index(name).ok_or_else(|| VividexError::Value(format!("robot has no root slide '{name}'")))?;
+        robot.joints[j].1.range = Some(*range);
+        let body = robot.joints[j].0;
+        for bj in robot.bodies[body].joints.iter_mut().filter(|bj| bj.name == *name) {
+            bj.range = Some(*range);
+        }
+        for a in robot.actuators.iter_mut().filter(|a| a.joint == j) {
+            a.ctrlrange = *range;
+        }
+    }
+    Ok(())
+}
+
 /// Builds the shared assets of a spec.
 pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
     if spec.hand == Hand::Allegro {
         return build_allegro_assets(spec);
     }
     let kind = TaskKind::parse(&spec.task, &spec.task_options)?;
-    let robot = Arc::new(load_robot(spec.data_dir.as_deref(), spec.gym_adroit_xml.as_deref())?);
+    let mut robot = load_robot(spec.data_dir.as_deref(), spec.gym_adroit_xml.as_deref())?;
+    if let Some(ranges) = kind.params().root_slide_ranges {
+        widen_root_slides(&mut robot, &ranges)?;
+    }
+    let robot = Arc::new(robot);
     let data = spec.data_dir.as_deref();
     let root = RootFrame::of(&robot);
     let object_id = match &spec.object {

@@ -181,7 +181,19 @@ pub struct TaskParams {
     pub eval_object_radius: f64,
     /// Evaluation: SR_h counts frames with fingertip error <= this (m). Spec section 7: 0.05.
     pub eval_hand_radius: f64,
+    /// Ranges (m) of the Adroit root slides ARTx, ARTy, ARTz (joint limits and servo control
+    /// ranges) when the task needs more than the model's +-0.25 / +-0.2 / [-0.3, 0.5]; `None`
+    /// keeps the model's. Ours, not upstream's (see [`PLACE_ROOT_SLIDE_RANGES`]).
+    pub root_slide_ranges: Option<[(f64, f64); 3]>,
 }
+
+/// Root slide ranges of place inside. The banana reference (`ycb-011_banana-...-141935`, banana at
+/// x = 0.22) asks for ARTx down to -0.42, ARTy up to 0.60 and ARTz up to 0.81 over all stages
+/// (the hand starts 25 cm above ARTy's limit and lifts the banana 24 cm over the mug), far
+/// outside the model's ranges, so with them the servos are clipped, the hand never reaches the
+/// pre-grasp pose and no episode gets past the pre-grasp (measured: 0 of 600 000 PPO steps).
+/// These ranges cover the reference with a margin of >= 8 cm.
+pub const PLACE_ROOT_SLIDE_RANGES: [(f64, f64); 3] = [(-0.5, 0.25), (-0.2, 0.7), (-0.3, 0.9)];
 
 impl TaskParams {
     /// Relocate ([MJ] `control.py`).
@@ -209,6 +221,7 @@ impl TaskParams {
             success_radii: [0.10, 0.05, 0.03],
             eval_object_radius: 0.01,
             eval_hand_radius: 0.05,
+            root_slide_ranges: None,
         }
     }
 
@@ -283,6 +296,7 @@ impl TaskParams {
                 waypoint_spacing: 0.02,
                 goal_z_from_keyframe: true,
             },
+            root_slide_ranges: Some(PLACE_ROOT_SLIDE_RANGES),
             ..Self::relocate()
         }
     }
