@@ -169,3 +169,29 @@ def test_point_cloud_and_render_modes_on_container_tasks(env_id):
     clone = pickle.loads(pickle.dumps(env.unwrapped))
     again, _ = clone.reset(seed=1)
     np.testing.assert_array_equal(again["point_cloud"], obs["point_cloud"])
+
+
+def test_place_reference_is_within_the_root_slide_ranges(data_dir):
+    """The banana reference asks for ARTy up to 0.6 m and ARTz up to 0.81 m (the model allows
+    0.2 and 0.5): the place task widens the root slides so that the hand can follow it. Started
+    on the reference, the hand is on the pre-grasp path: the first pre-grasp reward is close to
+    its maximum of 10 (it was 0.01 with the model's ranges: the clipped servos threw the hand)."""
+    env = gym.make(PLACE, data_dir=data_dir, mode="train", hand_init="reference", action_mode="residual").unwrapped
+    sim = _vividex.Simulator(data_dir=str(data_dir))
+    model_ranges = np.asarray(sim.joint_ranges)[:3]
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for stage in (0, 1, 2):
+        env._task.set_stage(stage)
+        for seed in range(10):
+            env.reset(seed=seed)
+            ref = env._task.episode_reference()
+            q = np.concatenate([np.asarray(ref["pre_qpos"]), np.asarray(ref["qpos"])])[:, :3]
+            lo, hi = np.minimum(lo, q.min(0)), np.maximum(hi, q.max(0))
+    assert hi[1] > model_ranges[1, 1] + 0.2 and hi[2] > model_ranges[2, 1] + 0.2  # the reason for the widening
+    env._task.set_stage(0)
+    env.reset(seed=0)
+    q0 = env._task.qpos()[:3]
+    ref0 = np.asarray(env._task.episode_reference()["pre_qpos"])[0, :3]
+    np.testing.assert_allclose(q0, ref0, atol=1e-9)
+    _, r, *_ = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    assert r > 9.0, r

@@ -47,7 +47,7 @@ from vividex_envs.rl.presets import Preset, get_preset, preset_from_dict
 __all__ = ["train", "initial_action_mean", "make_model", "EVAL_COLUMNS"]
 
 #: Columns of eval.csv.
-EVAL_COLUMNS = ("step", *METRIC_KEYS, "return", "stage", "pregrasp_success", "max_lift", "wall_s")
+EVAL_COLUMNS = ("step", *METRIC_KEYS, "success", "return", "stage", "pregrasp_success", "max_lift", "wall_s")
 #: Env kwargs a user may set through ``extra_env_kwargs`` (data_dir / mode / stage are train's own).
 #: The env ids train() accepts and the Rust task of each (the SB3 VecEnv is built from the task).
 ENV_TASKS = {"ViViDex-Relocate-v0": "relocate", "ViViDex-Pour-v0": "pour", "ViViDex-PlaceInside-v0": "place_inside"}
@@ -205,6 +205,9 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
 
     import vividex_envs  # noqa: F401
 
+    # Pour and place inside score themselves by info["success"] (particle / volume fraction).
+    task_has_success = env_id != "ViViDex-Relocate-v0"
+
     def say(msg: str) -> None:
         if verbose:
             print(msg, flush=True)
@@ -293,30 +296,40 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
             rows = run_episodes(self._env, self.model, [eval_seed + k for k in range(eval_episodes)], deterministic=True)
             m = summarize(rows)
             step = int(self.model.num_timesteps)
-            row = {"step": step, **{k: m.get(k, float("nan")) for k in METRIC_KEYS}, "return": m["return"],
+            row = {"step": step, **{k: m.get(k, float("nan")) for k in METRIC_KEYS},
+                   "success": m.get("success", float("nan")), "return": m["return"],
                    "stage": state.stage, "pregrasp_success": m.get("pregrasp_success", float("nan")),
                    "max_lift": m.get("max_lift", float("nan")), "wall_s": time.perf_counter() - t0}
             path = state.out / "eval.csv"
             new = not path.exists()
+            columns = EVAL_COLUMNS
+            if not new:  # a run started by an older version keeps its own header
+                with path.open(newline="") as f:
+                    columns = tuple(next(csv.reader(f), EVAL_COLUMNS))
             with path.open("a", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=EVAL_COLUMNS)
+                w = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
                 if new:
                     w.writeheader()
                 w.writerow(row)
-            for k in (*METRIC_KEYS, "return", "pregrasp_success", "max_lift"):
+            for k in (*METRIC_KEYS, "success", "return", "pregrasp_success", "max_lift"):
                 self.logger.record(f"eval/{k}", row[k])
             self.logger.dump(step)
             state.last_eval_step = step
             state.evals += 1
-            key = (row["SR10"], -row["E_o"])
-            improved = state.best is None or key > (state.best["SR10"], -state.best["E_o"])
+            # Relocate: SR10, then E_o. Pour / place inside: the task's own success fraction first.
+            def rank(r: dict) -> tuple:
+                succ = r.get("success", float("nan"))
+                return ((succ if succ == succ else 0.0) if task_has_success else 0.0, r["SR10"], -r["E_o"])
+
+            improved = state.best is None or rank(row) > rank(state.best)
             if improved:
                 state.best = row
                 state.save_policy(self.model, state.out / "best.zip", {"eval": row})
             say(
                 f"[eval] step {step:>9d}  SR10 {100 * row['SR10']:5.1f}%  SR5 {100 * row['SR5']:5.1f}%  "
                 f"SR3 {100 * row['SR3']:5.1f}%  E_o {100 * row['E_o']:.2f} cm  E_h {100 * row['E_h']:.2f} cm  "
-                f"return {row['return']:.1f}  ({eval_episodes} ep, {row['wall_s']:.1f} s)"
+                + (f"success {100 * row['success']:5.1f}%  " if task_has_success else "")
+                + f"return {row['return']:.1f}  ({eval_episodes} ep, {row['wall_s']:.1f} s)"
                 + ("  -> best.zip" if improved else "")
             )
 
