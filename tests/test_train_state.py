@@ -95,3 +95,20 @@ def test_export_policy_keeps_the_network_and_drops_optimizer_moments(tmp_path):
 
     with pytest.raises(FileNotFoundError, match="nothing.zip"):
         export_policy(tmp_path / "nothing.zip", dest)
+
+
+def test_pour_run_records_and_evaluates_its_success_fraction(tmp_path):
+    """A pour policy is evaluated in the pour env (its json names it), and the particle fraction
+    reaches eval.csv and the evaluation table."""
+    import csv
+
+    from vividex_envs.rl.evaluate import evaluate, markdown_table
+
+    out = tmp_path / "pour"
+    train(tiny(), total_steps=64, out_dir=out, seed=2, env_id="ViViDex-Pour-v0", progress=False, verbose=False)
+    rows = list(csv.DictReader((out / "eval.csv").open()))
+    assert rows and "success" in rows[0] and 0.0 <= float(rows[-1]["success"]) <= 1.0
+    res = evaluate(out / "last.zip", episodes=1)
+    assert res["env_id"] == "ViViDex-Pour-v0" and res["task"] == "pour"
+    assert res["episodes"][0]["length"] == 100  # pour's horizon, not relocate's 60
+    assert "success (%)" in markdown_table(res)

@@ -252,7 +252,8 @@ def evaluate(
     for n in notes:
         print(f"vividex evaluate: note: {n}", file=sys.stderr)
 
-    env = gym.make("ViViDex-Relocate-v0", **kw, data_dir=data, mode=mode, stage=stage)
+    env_id = str(meta.get("env_id") or "ViViDex-Relocate-v0")  # pour / place policies name theirs
+    env = gym.make(env_id, **kw, data_dir=data, mode=mode, stage=stage)
     torch_threads = None
     try:
         if is_ref:
@@ -285,6 +286,8 @@ def evaluate(
     steps = sum(r["length"] for r in rows)
     result = {
         "policy": "reference" if is_ref else str(path),
+        "env_id": env_id,
+        "task": {"ViViDex-Pour-v0": "pour", "ViViDex-PlaceInside-v0": "place_inside"}.get(env_id, "relocate"),
         "mean": summarize(rows),
         "episodes": rows,
         "env_kwargs": kw,
@@ -320,13 +323,17 @@ def markdown_table(results: dict[str, Any] | list[dict[str, Any]]) -> str:
     """A markdown table, one row per result: SR in %, E_o / E_h in cm."""
     if isinstance(results, dict):
         results = [results]
+    # Pour and place inside: their own success measure (particle / volume fraction), in %.
+    with_success = any(r.get("task", "relocate") != "relocate" and "success" in r["mean"] for r in results)
     head = (["policy", "episodes"] + [f"{k} (%)" if k.startswith("SR") else f"{k} (cm)" for k in METRIC_KEYS]
-            + ["pre-grasp (%)", "return"])
+            + (["success (%)"] if with_success else []) + ["pre-grasp (%)", "return"])
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for r in results:
         m = r["mean"]
         cells = [str(r["policy"]), str(m.get("episodes", len(r.get("episodes", []))))]
         cells += [_fmt(k, m.get(k)) for k in METRIC_KEYS]
+        if with_success:
+            cells += [_fmt("SR", m.get("success"))]
         cells += [_fmt("pregrasp_success", m.get("pregrasp_success")), _fmt("return", m.get("return"))]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
