@@ -48,6 +48,8 @@ __all__ = [
 
 #: Metrics of the results table, in order.
 METRIC_KEYS = ("SR10", "SR5", "SR3", "E_o", "E_h", "SR_o", "SR_h")
+#: Gymnasium id -> task name of the state-policy envs.
+ENV_TASKS = {"ViViDex-Relocate-v0": "relocate", "ViViDex-Pour-v0": "pour", "ViViDex-PlaceInside-v0": "place_inside"}
 #: Further per-episode values kept in the rows.
 _EXTRA_KEYS = ("success", "max_lift", "final_goal_distance", "pregrasp_success", "pregrasp_error")
 #: Env kwargs that are never taken from stored metadata (they are evaluation arguments).
@@ -287,7 +289,7 @@ def evaluate(
     result = {
         "policy": "reference" if is_ref else str(path),
         "env_id": env_id,
-        "task": {"ViViDex-Pour-v0": "pour", "ViViDex-PlaceInside-v0": "place_inside"}.get(env_id, "relocate"),
+        "task": ENV_TASKS.get(env_id, "relocate"),
         "mean": summarize(rows),
         "episodes": rows,
         "env_kwargs": kw,

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from vividex_envs.rl.evaluate import METRIC_KEYS, run_episodes, sidecar_path, summarize
+from vividex_envs.rl.evaluate import ENV_TASKS, METRIC_KEYS, run_episodes, sidecar_path, summarize
 from vividex_envs.rl.presets import Preset, get_preset, preset_from_dict
 
 __all__ = ["train", "initial_action_mean", "make_model", "EVAL_COLUMNS"]
@@ -50,7 +50,6 @@ __all__ = ["train", "initial_action_mean", "make_model", "EVAL_COLUMNS"]
 EVAL_COLUMNS = ("step", *METRIC_KEYS, "success", "return", "stage", "pregrasp_success", "max_lift", "wall_s")
 #: Env kwargs a user may set through ``extra_env_kwargs`` (data_dir / mode / stage are train's own).
 #: The env ids train() accepts and the Rust task of each (the SB3 VecEnv is built from the task).
-ENV_TASKS = {"ViViDex-Relocate-v0": "relocate", "ViViDex-Pour-v0": "pour", "ViViDex-PlaceInside-v0": "place_inside"}
 _ENV_KEYS = ("object", "trajectory", "action_mode", "residual_scale", "residual_finger_scale", "grasp_squeeze",
              "hand_init", "reward", "sim", "hand")
 #: Seed base of the curriculum's stochastic episodes (apart from the evaluation seeds).
@@ -206,7 +205,7 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
     import vividex_envs  # noqa: F401
 
     # Pour and place inside score themselves by info["success"] (particle / volume fraction).
-    task_has_success = env_id != "ViViDex-Relocate-v0"
+    task_has_success = ENV_TASKS[env_id] != "relocate"
 
     def say(msg: str) -> None:
         if verbose:

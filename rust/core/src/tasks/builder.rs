@@ -147,14 +147,31 @@ fn widen_root_slides(robot: &mut Robot, ranges: &[(f64, f64); 3]) -> Result<()> 
     Ok(())
 }
 
+/// The task configuration of `spec` for `kind` with its `params` on `hand`.
+fn task_config(spec: &EnvSpec, kind: TaskKind, params: TaskParams, hand: Hand) -> TaskConfig {
+    TaskConfig {
+        params,
+        task: kind,
+        reward: spec.reward.clone(),
+        mode: spec.mode,
+        stage: spec.stage,
+        action_mode: spec.action_mode,
+        sim: spec.sim.clone(),
+        grasp_squeeze: spec.grasp_squeeze,
+        hand_init: spec.hand_init,
+        hand,
+    }
+}
+
 /// Builds the shared assets of a spec.
 pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
     if spec.hand == Hand::Allegro {
         return build_allegro_assets(spec);
     }
     let kind = TaskKind::parse(&spec.task, &spec.task_options)?;
+    let params = kind.params();
     let mut robot = load_robot(spec.data_dir.as_deref(), spec.gym_adroit_xml.as_deref())?;
-    if let Some(ranges) = kind.params().root_slide_ranges {
+    if let Some(ranges) = params.root_slide_ranges {
         widen_root_slides(&mut robot, &ranges)?;
     }
     let robot = Arc::new(robot);
@@ -195,18 +212,7 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
             (object, Reference::from_trajectory(&t, Some(&root)))
         }
     };
-    let config = TaskConfig {
-        params: kind.params(),
-        task: kind,
-        reward: spec.reward.clone(),
-        mode: spec.mode,
-        stage: spec.stage,
-        action_mode: spec.action_mode,
-        sim: spec.sim.clone(),
-        grasp_squeeze: spec.grasp_squeeze,
-        hand_init: spec.hand_init,
-        hand: Hand::Adroit,
-    };
+    let config = task_config(spec, kind, params, Hand::Adroit);
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
 }
 
@@ -247,18 +253,7 @@ fn build_allegro_assets(spec: &EnvSpec) -> Result<Assets> {
     if let Some(n) = params.pregrasp_steps {
         reference.start_step = reference.pre_qpos.len().saturating_sub(n);
     }
-    let config = TaskConfig {
-        params,
-        task: kind,
-        reward: spec.reward.clone(),
-        mode: spec.mode,
-        stage: spec.stage,
-        action_mode: spec.action_mode,
-        sim: spec.sim.clone(),
-        grasp_squeeze: spec.grasp_squeeze,
-        hand_init: spec.hand_init,
-        hand: Hand::Allegro,
-    };
+    let config = task_config(spec, kind, params, Hand::Allegro);
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
 }
 
