@@ -217,6 +217,35 @@ def test_reference_tail_ends_at_goal(data_dir):
     assert steps[-5:].max() <= 0.02 + 1e-9
 
 
+def test_eased_tail_arrives_at_rest_on_the_same_goal(data_dir):
+    """tail_ease_steps: the reference decelerates over its last frames onto the upstream goal."""
+    plain = real_env(data_dir, stage=2)
+    eased = real_env(data_dir, stage=2, tail_ease_steps=8)
+    for seed in (1, 5, 9):
+        plain.reset(seed=seed)
+        eased.reset(seed=seed)
+        a, b = plain.unwrapped.episode_reference(), eased.unwrapped.episode_reference()
+        np.testing.assert_allclose(b["goal"], a["goal"], atol=1e-12)
+        np.testing.assert_allclose(b["object_pos"][-1], b["goal"], atol=1e-12)
+        steps = np.linalg.norm(np.diff(b["object_pos"], axis=0), axis=1)
+        assert np.all(np.diff(steps[-8:]) <= 1e-9), steps[-8:]  # slows down monotonically
+        assert steps[-1] <= 0.02 / 4 + 1e-9  # arrives at a crawl, not at 2 cm per step
+        assert steps.max() <= 0.02 * 10 / 9 + 1e-9  # never faster than upstream's tail
+        # The pre-grasp and the start of the human part are untouched; slowing down adds frames.
+        np.testing.assert_allclose(b["pre_qpos"], a["pre_qpos"], atol=1e-12)
+        np.testing.assert_allclose(b["object_pos"][:5], a["object_pos"][:5], atol=1e-12)
+        assert len(b["object_pos"]) > len(a["object_pos"])
+    import pickle
+
+    again = pickle.loads(pickle.dumps(eased.unwrapped))
+    again.reset(seed=9)
+    np.testing.assert_array_equal(again.episode_reference()["object_pos"], b["object_pos"])
+    with pytest.raises(ValueError, match="tail_ease_steps"):
+        real_env(data_dir, tail_ease_steps=-1)
+    with pytest.raises(ValueError, match="tail_ease_steps"):
+        real_env(data_dir, tail_ease_steps=31)
+
+
 def test_residual_reference_actions_are_zero(data_dir):
     env = real_env(data_dir, action_mode="residual")
     env.reset(seed=0)

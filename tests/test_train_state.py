@@ -45,6 +45,38 @@ def test_tiny_run_normalises_observations_and_resumes(tmp_path):
     np.testing.assert_array_equal(n2.mean.numpy(), mean)
 
 
+def test_init_from_fine_tunes_a_policy_in_its_env_with_overrides(tmp_path):
+    from stable_baselines3 import PPO
+
+    from vividex_envs.rl.normalize import ObservationNormalizer
+
+    src = tmp_path / "src"
+    train(tiny(), total_steps=64, out_dir=src, seed=3, data_dir=None, progress=False, verbose=False)
+    ft = tmp_path / "ft"
+    s = train(tiny(), total_steps=64, out_dir=ft, seed=11, data_dir=None, progress=False, verbose=False,
+              init_from=src / "last.zip", extra_env_kwargs={"tail_ease_steps": 4})
+    assert s["num_timesteps"] >= 64
+    config = json.loads((ft / "config.json").read_text())
+    source_kw = json.loads((src / "last.json").read_text())["env_kwargs"]
+    assert config["env_kwargs"] == {**source_kw, "tail_ease_steps": 4}
+    assert config["init_from"]["policy"].endswith("last.zip") and config["init_from"]["num_timesteps"] >= 64
+    norm = lambda z: [m for m in PPO.load(z, device="cpu").policy.modules() if isinstance(m, ObservationNormalizer)][0]
+    # The normaliser is the source's (seed 11 would have measured other statistics), then left alone.
+    np.testing.assert_array_equal(norm(ft / "last.zip").mean.numpy(), norm(src / "last.zip").mean.numpy())
+    assert json.loads((ft / "last.json").read_text())["env_kwargs"]["tail_ease_steps"] == 4
+    from vividex_envs.rl.evaluate import evaluate
+
+    # `vividex evaluate --override`: the stored kwargs with one changed.
+    res = evaluate(ft / "last.zip", episodes=1, env_overrides={"tail_ease_steps": 0})
+    assert res["env_kwargs"] == {**source_kw, "tail_ease_steps": 0}
+    with pytest.raises(ValueError, match="resume"):
+        train(tiny(), total_steps=64, out_dir=tmp_path / "x", init_from=src / "last.zip", resume=True,
+              progress=False, verbose=False)
+    with pytest.raises(FileNotFoundError):
+        train(tiny(), total_steps=64, out_dir=tmp_path / "y", init_from=tmp_path / "missing.zip",
+              progress=False, verbose=False)
+
+
 def test_same_seed_same_statistics(tmp_path):
     from stable_baselines3 import PPO
 

@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
     g = t.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue OUT/last.zip up to --steps")
     g.add_argument("--overwrite", action="store_true", help="start again in an OUT that holds a run")
+    t.add_argument("--init-from", default=None, metavar="ZIP",
+                   help="fine-tune: start a new run from this policy (its env kwargs, stage and weights; "
+                        "--env-kwargs merged over them)")
     t.add_argument("--eval-every", type=_positive_int, default=None, help="env steps between evaluations")
     t.add_argument("--eval-episodes", type=_nonneg_int, default=None, help="episodes per evaluation (0: none)")
     t.add_argument("--checkpoint-every", type=_positive_int, default=None, help="env steps between checkpoints")
@@ -123,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="take the env kwargs (action mode, sim) of a preset instead of the policy's json")
     e.add_argument("--env-kwargs", type=_json_dict, default=None,
                    help="env kwargs as JSON, instead of the policy's stored ones (merged over --preset)")
+    e.add_argument("--override", type=_json_dict, default=None, metavar="JSON",
+                   help="env kwargs as JSON merged over the policy's stored ones (e.g. '{\"tail_ease_steps\": 8}')")
     e.add_argument("--mode", choices=("test", "train"), default="test")
     e.add_argument("--stage", type=int, choices=(0, 1, 2), default=2)
     e.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
@@ -221,7 +226,7 @@ def _cmd_train(a: argparse.Namespace) -> int:
         object=a.object, resume=a.resume, eval_every=a.eval_every, eval_episodes=a.eval_episodes,
         progress=not a.no_progress, extra_env_kwargs=a.env_kwargs, checkpoint_every=a.checkpoint_every,
         curriculum_every=a.curriculum_every, curriculum_episodes=a.curriculum_episodes,
-        overwrite=a.overwrite, verbose=not a.quiet, env_id=a.env,
+        overwrite=a.overwrite, verbose=not a.quiet, env_id=a.env, init_from=a.init_from,
     )
     return 130 if summary.get("interrupted") else 0
 
@@ -261,6 +266,7 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         res = evaluate(
             a.policy, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir, env_kwargs=env_kwargs, mode=a.mode,
             stage=a.stage, deterministic=not a.stochastic, trajectory=a.trajectory, object=a.object, out=a.out,
+            env_overrides=a.override,
         )
     print(markdown_table(res))
     t = res["timing"]

@@ -88,6 +88,16 @@ def observation_slices(hand: str = "adroit") -> dict[str, slice]:
     return out
 
 
+def with_tail_ease(task_options: dict[str, Any] | None, tail_ease_steps: Any) -> dict[str, Any] | None:
+    """``task_options`` with ``tail_ease_steps`` added (checked: an int in [0, 30]); 0 adds nothing."""
+    if isinstance(tail_ease_steps, bool) or not isinstance(tail_ease_steps, (int, np.integer)) \
+            or not 0 <= int(tail_ease_steps) <= 30:
+        raise ValueError(f"tail_ease_steps must be an int in [0, 30], got {tail_ease_steps!r}")
+    if int(tail_ease_steps) == 0:
+        return task_options
+    return {**(task_options or {}), "tail_ease_steps": int(tail_ease_steps)}
+
+
 def env_kwargs(
     object: str | None,
     trajectory: str | os.PathLike | None,
@@ -253,6 +263,7 @@ class RelocateEnv(gym.Env):
     | `residual_finger_scale` | 0.75 | bound of finger residuals, fraction of each half range |
     | `hand_init` | `"zero"` | where the hand starts: `"zero"` (all joints 0, upstream) or `"reference"` (the first frame of the episode's pre-grasp window, ours: the root servos then follow the reference instead of jumping to it) |
     | `grasp_squeeze` | 0.0 | rad added to the reference's finger targets (`*J2`, `THJ3`, `-THJ0`) from the end of the pre-grasp on: the retargeted reference barely presses on the object (docs/physics.md) |
+    | `tail_ease_steps` | 0 | frames over which the reference tail slows to rest at the goal (0 = upstream: 2 cm per step up to the goal, then a dead stop, which the kp 175 root servos overshoot by 5-8 cm; docs/results.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
     | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, ... |
     | `obs_mode` | `"state"` | `"state"` (the table above), `"pointcloud"` or `"state+pointcloud"` (Dict observations, see Point-cloud observations) |
@@ -393,6 +404,7 @@ class RelocateEnv(gym.Env):
         render_camera: str | dict[str, Any] | None = None,
         render_size: tuple[int, int] = (480, 480),
         hand: str = "adroit",
+        tail_ease_steps: int = 0,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -405,7 +417,8 @@ class RelocateEnv(gym.Env):
         self._render = {"camera": render_camera, "width": int(render_size[0]), "height": int(render_size[1])}
         self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,
                                   residual_finger_scale, grasp_squeeze, hand_init, task=self.TASK,
-                                  task_options=getattr(self, "_task_options", None), hand=hand)
+                                  task_options=with_tail_ease(getattr(self, "_task_options", None), tail_ease_steps),
+                                  hand=hand)
         self._vision = {"obs_mode": obs_mode, "point_cloud": point_cloud}
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0, **self._vision)
         n_act = self._task.action_size
@@ -495,6 +508,7 @@ class RelocateEnv(gym.Env):
             stage=k["stage"], action_mode=k["action_mode"], residual_scale=k["residual_scale"],
             residual_finger_scale=k["residual_finger_scale"], grasp_squeeze=k["grasp_squeeze"],
             reward=k["reward"], sim=k["sim"], hand_init=k.get("hand_init", "zero"), hand=k.get("hand", "adroit"),
+            tail_ease_steps=(k.get("task_options") or {}).get("tail_ease_steps", 0),
             render_mode=state.get("render_mode"),
             render_camera=state.get("render", {}).get("camera"),
             render_size=(state.get("render", {}).get("width", 480), state.get("render", {}).get("height", 480)),

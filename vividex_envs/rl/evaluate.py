@@ -186,6 +186,7 @@ def evaluate(
     object: str | None = None,
     out: str | os.PathLike | None = None,
     verbose: bool = False,
+    env_overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a PPO zip (or ``"reference"``: the reference replay) for ``episodes`` episodes.
 
@@ -203,6 +204,8 @@ def evaluate(
         trajectory, object: override the env's trajectory / object (a new trajectory drops the
             stored object, which then follows from the trajectory).
         out: if given, write ``<out>.md`` (table), ``<out>.csv`` (episodes) and ``<out>.json`` (all).
+        env_overrides: gym.make keyword arguments merged over the env kwargs chosen above (e.g. the
+            policy's stored ones with ``{"tail_ease_steps": 8}``).
 
     Returns:
         ``{"policy", "mean": {metric: value}, "episodes": [rows], "env_kwargs", "data_dir", "mode",
@@ -236,6 +239,7 @@ def evaluate(
             notes.append(f"no {sidecar_path(path).name} or config.json found: default env kwargs")
     else:
         kw = _strip(env_kwargs)
+    kw.update(_strip(env_overrides or {}))
     if trajectory is not None:
         kw["trajectory"] = os.fspath(trajectory)
         if object is None:

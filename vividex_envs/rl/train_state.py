@@ -51,7 +51,7 @@ EVAL_COLUMNS = ("step", *METRIC_KEYS, "success", "return", "stage", "pregrasp_su
 #: Env kwargs a user may set through ``extra_env_kwargs`` (data_dir / mode / stage are train's own).
 #: The env ids train() accepts and the Rust task of each (the SB3 VecEnv is built from the task).
 _ENV_KEYS = ("object", "trajectory", "action_mode", "residual_scale", "residual_finger_scale", "grasp_squeeze",
-             "hand_init", "reward", "sim", "hand")
+             "hand_init", "reward", "sim", "hand", "tail_ease_steps")
 #: Seed base of the curriculum's stochastic episodes (apart from the evaluation seeds).
 _CURRICULUM_SEED = 1_000_000
 
@@ -482,6 +482,7 @@ def train(
     device: str = "cpu",
     verbose: bool = True,
     env_id: str | None = None,
+    init_from: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a PPO state policy; returns the run summary (also in summary.json).
 
@@ -511,6 +512,10 @@ def train(
         verbose: print evaluation / curriculum / checkpoint lines.
         env_id: ``ViViDex-Relocate-v0`` (default), ``ViViDex-Pour-v0`` or ``ViViDex-PlaceInside-v0``;
             on resume the run's (stored in config.json; a different one is an error).
+        init_from: fine-tune: a new run whose network (and observation normaliser, log-std) start
+            from this policy zip (or run directory), in the env of its ``.json`` sidecar with
+            ``extra_env_kwargs`` merged over it, at its curriculum stage. The step count starts at 0.
+            Not with ``resume``.
 
     Raises:
         FileExistsError: ``out_dir`` holds a run and neither resume nor overwrite was given.
@@ -529,6 +534,14 @@ def train(
     if bad:
         raise ValueError(f"extra_env_kwargs: unknown or reserved key(s) {bad}; allowed: {list(_ENV_KEYS)}")
     last = out / "last.zip"
+    init_meta: dict[str, Any] | None = None
+    if init_from is not None:
+        if resume:
+            raise ValueError("init_from starts a new run: it cannot be combined with resume")
+        from vividex_envs.rl.evaluate import _resolve_policy_path, _strip, load_policy_metadata
+
+        init_from = _resolve_policy_path(init_from)
+        init_meta = load_policy_metadata(init_from)
     resuming = bool(resume) and last.is_file()
     if resume and not resuming and verbose:
         print(f"[resume] no {last}: starting a new run", flush=True)
@@ -568,6 +581,19 @@ def train(
             summary_path = out / "summary.json"
             return json.loads(summary_path.read_text()) if summary_path.is_file() else {
                 "out_dir": str(out), "num_timesteps": done, "stage": stage, "steps_this_session": 0}
+    elif init_meta is not None:
+        p = get_preset(preset)
+        env_kw = {**_strip(init_meta.get("env_kwargs", {})), **extra}
+        for key, given in (("trajectory", _normalise_trajectory(trajectory)), ("object", object)):
+            if given is not None:
+                env_kw[key] = given
+        data = resolve_data_dir(data_dir)
+        stage = int(init_meta.get("stage", 0))
+        config = {}
+        stored_env = str(init_meta.get("env_id") or "ViViDex-Relocate-v0")
+        if env_id is not None and env_id != stored_env:
+            raise ValueError(f"init_from: the policy was trained on {stored_env!r}, not {env_id!r}")
+        env_id = stored_env
     else:
         p = get_preset(preset)
         env_kw = {**p.env_kwargs(), "object": object, "trajectory": _normalise_trajectory(trajectory), **extra}
@@ -606,14 +632,14 @@ def train(
     try:
         return _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_steps, out, last,
                       eval_every, eval_episodes, eval_seed, checkpoint_every, curriculum, progress, device, verbose,
-                      env_id)
+                      env_id, init_from=init_from, init_meta=init_meta)
     finally:
         torch.set_num_threads(torch_threads_before)
 
 
 def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_steps, out, last,
            eval_every, eval_episodes, eval_seed, checkpoint_every, curriculum, progress, device, verbose,
-           env_id="ViViDex-Relocate-v0"):
+           env_id="ViViDex-Relocate-v0", init_from=None, init_meta=None):
     from vividex_envs.vector import make_sb3_vec_env
 
     data_s = None if data is None else str(data)
@@ -640,6 +666,11 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
         for stale in ("eval.csv", "curriculum.csv", "best.zip", "best.json", "summary.json", "learning_curve.png"):
             (out / stale).unlink(missing_ok=True)
         model = make_model(p, venv, seed, tb, data_s, device, hand=env_kw.get("hand", "adroit"))
+        if init_from is not None:
+            try:
+                model.set_parameters(str(init_from), exact_match=False, device=device)
+            except (RuntimeError, ValueError, KeyError) as e:
+                raise ValueError(f"init_from {str(init_from)!r} does not fit this env / preset: {e}") from e
         start = 0
         config = {
             "preset": p.to_dict(),
@@ -655,6 +686,9 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
             "curriculum": curriculum,
             "device": device,
             "command": sys.argv,
+            **({} if init_from is None else {"init_from": {"policy": str(init_from),
+                                                          "num_timesteps": (init_meta or {}).get("num_timesteps"),
+                                                          "stage": (init_meta or {}).get("stage")}}),
             "time": time.strftime("%Y-%m-%d %H:%M:%S"),
             "versions": _versions(),
         }

@@ -34,7 +34,7 @@ fn pour_scene(t: &ImitationTask) -> &vividex_core::tasks::pour::PourScene {
 fn particles_rest_in_the_mug_without_action() {
     for (opts, n) in [
         (TaskOptions::default(), 12),
-        (TaskOptions { particle_count: Some(300), particle_radius: Some(0.004) }, 300),
+        (TaskOptions { particle_count: Some(300), particle_radius: Some(0.004), ..Default::default() }, 300),
     ] {
         let Some(mut t) = task("pour", opts, Mode::Test, 2, 3) else { return };
         let p = pour_scene(&t).clone();
@@ -56,7 +56,7 @@ fn particles_that_do_not_fit_are_a_clear_error() {
     let Some(dir) = data_dir() else { return };
     let spec = EnvSpec {
         task: "pour".into(),
-        task_options: TaskOptions { particle_count: Some(400), particle_radius: Some(0.01) },
+        task_options: TaskOptions { particle_count: Some(400), particle_radius: Some(0.01), ..Default::default() },
         data_dir: Some(dir),
         ..Default::default()
     };

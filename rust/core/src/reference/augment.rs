@@ -28,6 +28,39 @@ pub struct TailParams {
     pub waypoint_spacing: f64,
     /// Pour and place: the goal height is replaced by the keyframe height.
     pub goal_z_from_keyframe: bool,
+    /// Frames over which the tail slows down to rest at the goal (0 = upstream: constant
+    /// `waypoint_spacing` up to the goal, then a stop). Ours, see [`tail_offsets`].
+    pub ease_steps: usize,
+}
+
+/// Distances along the tail (from its start, m) of the waypoints, the last one at `dist`.
+///
+/// Upstream ([MJ] `reference.py`): `floor(dist / spacing)` waypoints `spacing` apart, then the goal,
+/// i.e. the reference moves at `spacing` per control step (0.8 m/s at 2 cm / 25 ms) and stops
+/// dead at the goal. With `ease_steps = E > 0` the last stretch decelerates linearly: spacings
+/// proportional to E, E-1, ..., 1 that cover what is left after the constant-speed part, so the
+/// reference arrives at rest. The kp 175 root servos (docs/results.md) cannot stop the loaded hand
+/// from 0.8 m/s in one step; policies trained on the abrupt stop overshoot the goal by 5-8 cm.
+pub fn tail_offsets(dist: f64, spacing: f64, ease_steps: usize) -> Vec<f64> {
+    if ease_steps == 0 {
+        let n = (dist / spacing).floor() as usize;
+        let mut s: Vec<f64> = (1..=n).map(|k| spacing * k as f64).collect();
+        s.push(dist);
+        return s;
+    }
+    let e = ease_steps as f64;
+    let ease_len = spacing * e / 2.0;
+    let cruise = ((dist - ease_len).max(0.0) / spacing).floor() as usize;
+    let mut s: Vec<f64> = (1..=cruise).map(|k| spacing * k as f64).collect();
+    let rest = dist - spacing * cruise as f64;
+    let weight = e * (e + 1.0) / 2.0;
+    let mut at = spacing * cruise as f64;
+    for j in 0..ease_steps {
+        at += rest * (e - j as f64) / weight;
+        s.push(at);
+    }
+    *s.last_mut().unwrap() = dist;
+    s
 }
 
 /// The mapping between the Adroit root joints and a world pose of the forearm.
@@ -187,18 +220,22 @@ pub fn augment(reference: &Reference, root: Option<&RootFrame>, m: &Isometry3<f6
             TailMode::Place { angle, .. } => UnitQuaternion::from_axis_angle(&Vector3::x_axis(), angle * frac) * last_quat,
         }
     };
-    for k in 1..=n {
-        let d = if dist > 0.0 { delta / dist * tail.waypoint_spacing * k as f64 } else { Vector3::zeros() };
+    let offsets = tail_offsets(dist, tail.waypoint_spacing, tail.ease_steps);
+    let dir = if dist > 0.0 { delta / dist } else { Vector3::zeros() };
+    // Upstream: `n` waypoints, then the goal pushed as its own frame (`offsets` ends with `dist`).
+    // Eased: the last eased waypoint is the goal.
+    let waypoints = if tail.ease_steps == 0 { n } else { offsets.len() };
+    for (k, off) in offsets.iter().take(waypoints).enumerate() {
         // Pour and place: the rotation grows linearly over the waypoints, reaching the full angle
         // at the last one ([MJ] `reference.py`: rotation_step = angle / num_step).
-        let frac = k as f64 / n as f64;
-        push(last + d, rot_at(frac), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
+        let frac = (k + 1) as f64 / waypoints as f64;
+        push(last + dir * *off, rot_at(frac), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
     }
     if let TailMode::Place { descent_steps, descent, .. } = tail.mode {
         // [MJ]: no goal frame; the descent starts at the last waypoint (the goal when there is
         // none) and its last frame is the episode goal.
-        let start = if n == 0 { goal } else { *object_pos.last().unwrap() };
-        if n == 0 {
+        let start = if waypoints == 0 { goal } else { *object_pos.last().unwrap() };
+        if waypoints == 0 {
             push(goal, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
         }
         for k in 1..=descent_steps {
@@ -206,8 +243,39 @@ pub fn augment(reference: &Reference, root: Option<&RootFrame>, m: &Isometry3<f6
             push(pos, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
         }
         goal = *object_pos.last().unwrap();
-    } else {
+    } else if tail.ease_steps == 0 {
         push(goal, rot_at(1.0), &mut qpos, &mut jpos, &mut object_pos, &mut object_quat);
     }
     EpisodeReference { pre_qpos, pre_jpos, qpos, jpos, object_pos, object_quat, goal }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tail_offsets;
+
+    #[test]
+    fn upstream_tail_is_evenly_spaced_then_the_goal() {
+        let s = tail_offsets(0.105, 0.02, 0);
+        assert_eq!(s.len(), 6);
+        for (k, x) in s.iter().take(5).enumerate() {
+            assert!((x - 0.02 * (k + 1) as f64).abs() < 1e-12);
+        }
+        assert_eq!(*s.last().unwrap(), 0.105);
+    }
+
+    #[test]
+    fn eased_tail_ends_at_rest_on_the_goal_without_speeding_up() {
+        for &dist in &[0.0, 0.013, 0.08, 0.2, 0.37] {
+            let s = tail_offsets(dist, 0.02, 8);
+            assert!((s.last().unwrap() - dist).abs() < 1e-12, "dist {dist}: ends at {:?}", s.last());
+            let mut prev = 0.0;
+            let steps: Vec<f64> = s.iter().map(|x| { let d = x - prev; prev = *x; d }).collect();
+            // Never faster than the upstream speed (with the rounding of the last cruise step).
+            assert!(steps.iter().all(|d| *d >= -1e-12 && *d <= 0.02 * 10.0 / 9.0 + 1e-12), "dist {dist}: {steps:?}");
+            // The eased part slows down monotonically and its last step is the smallest.
+            let tail = &steps[steps.len() - 8..];
+            assert!(tail.windows(2).all(|w| w[1] <= w[0] + 1e-12), "dist {dist}: {tail:?}");
+            assert!(tail[7] <= 0.02 / 4.0 + 1e-12, "dist {dist}: last step {}", tail[7]);
+        }
+    }
 }

@@ -148,7 +148,10 @@ fn widen_root_slides(robot: &mut Robot, ranges: &[(f64, f64); 3]) -> Result<()> 
 }
 
 /// The task configuration of `spec` for `kind` with its `params` on `hand`.
-fn task_config(spec: &EnvSpec, kind: TaskKind, params: TaskParams, hand: Hand) -> TaskConfig {
+fn task_config(spec: &EnvSpec, kind: TaskKind, mut params: TaskParams, hand: Hand) -> TaskConfig {
+    if let Some(e) = spec.task_options.tail_ease_steps {
+        params.tail.ease_steps = e;
+    }
     TaskConfig {
         params,
         task: kind,

@@ -26,12 +26,23 @@ pub enum TaskKind {
 pub struct TaskOptions {
     pub particle_count: Option<usize>,
     pub particle_radius: Option<f64>,
+    /// All tasks: frames over which the reference tail slows to rest at the goal
+    /// (`TailParams::ease_steps`; None = 0, upstream).
+    pub tail_ease_steps: Option<usize>,
 }
+
+/// Largest `tail_ease_steps` accepted (a 60-step relocate episode).
+pub const MAX_TAIL_EASE_STEPS: usize = 30;
 
 impl TaskKind {
     /// Parses a task name with its options (options of another task are an error).
     pub fn parse(name: &str, options: &TaskOptions) -> Result<Self> {
         let pour_only = options.particle_count.is_some() || options.particle_radius.is_some();
+        if let Some(e) = options.tail_ease_steps {
+            if e > MAX_TAIL_EASE_STEPS {
+                return Err(VividexError::Value(format!("tail_ease_steps must lie in [0, {MAX_TAIL_EASE_STEPS}], got {e}")));
+            }
+        }
         let kind = match name {
             "relocate" => TaskKind::Relocate,
             "pour" => {

@@ -217,6 +217,7 @@ impl TaskParams {
                 lift_truncation: 0.10,
                 waypoint_spacing: 0.02,
                 goal_z_from_keyframe: false,
+                ease_steps: 0,
             },
             success_radii: [0.10, 0.05, 0.03],
             eval_object_radius: 0.01,
@@ -245,6 +246,7 @@ impl TaskParams {
                 lift_truncation: 0.12,
                 waypoint_spacing: 0.02,
                 goal_z_from_keyframe: true,
+                ease_steps: 0,
             },
             ..Self::relocate()
         }
@@ -295,6 +297,7 @@ impl TaskParams {
                 lift_truncation: 0.24,
                 waypoint_spacing: 0.02,
                 goal_z_from_keyframe: true,
+                ease_steps: 0,
             },
             root_slide_ranges: Some(PLACE_ROOT_SLIDE_RANGES),
             ..Self::relocate()
