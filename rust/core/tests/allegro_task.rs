@@ -141,9 +141,9 @@ fn sapien_reward_terms_sum_and_penalties_are_negative() {
 fn errors_name_what_is_wrong() {
     let Some(dir) = data_dir() else { return };
     let mut s = spec(dir.clone(), 0, "twist", RewardParams::default());
-    s.task = "pour".into();
+    s.task = "stack".into();
     let e = build_assets(&s).err().unwrap().to_string();
-    assert!(e.contains("relocate task only") && e.contains("containers"), "{e}");
+    assert!(e.contains("'stack'") && e.contains("place_inside"), "{e}");
     let e = ActionMode::parse_for(Hand::Allegro, "absolute", None, None).unwrap_err().to_string();
     assert!(e.contains("twist"), "{e}");
     // Adroit modes on the arm robot, SAPIEN reward on the Adroit hand.

@@ -39,7 +39,7 @@ pub struct EnvSpec {
     pub grasp_squeeze: f64,
     /// See [`TaskConfig::hand_init`].
     pub hand_init: HandInit,
-    /// The robot. [`Hand::Allegro`] needs `data_dir`, the relocate task, an arm action mode
+    /// The robot. [`Hand::Allegro`] needs `data_dir`, an arm action mode
     /// ([`ActionMode::parse_for`]) and, as upstream, `sim = SimConfig::sapien()`.
     pub hand: Hand,
 }
@@ -216,20 +216,13 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
 }
 
-/// The UR5 + Allegro relocate task in the SAPIEN scene ([SP]): robot and floating hand from the
-/// data dir's URDF, the reference `<data_dir>/trajectories/allegro/<sequence>.npz` in palm form
+/// The UR5 + Allegro tasks in the SAPIEN scene ([SP]): robot and floating hand from the data
+/// dir's URDF, the reference `<data_dir>/trajectories/allegro/<sequence>.npz` in palm form
 /// (`AllegroTrajectory::to_palm_form`, arm joints from IK at each reset), the object with the
-/// SAPIEN material, [`TaskParams::relocate_sapien`].
+/// SAPIEN material, the task's SAPIEN constants ([`TaskKind::sapien_params`]: relocate, pour,
+/// place inside). Pour and place inside default to the [SP] references `pour.npz` / `place.npz`.
 fn build_allegro_assets(spec: &EnvSpec) -> Result<Assets> {
     let kind = TaskKind::parse(&spec.task, &spec.task_options)?;
-    if kind != TaskKind::Relocate {
-        return Err(VividexError::Value(format!(
-            "hand 'allegro' supports the relocate task only, not '{}': the SAPIEN version's pour and place references \
-             (trajectories/allegro/pour.npz, place.npz) have no containers (spec section 8) and the tank / mug of \
-             this task stand at MuJoCo-table positions (tank at (-0.08, -0.1)), at or beyond the edge of the SAPIEN table",
-            kind.name()
-        )));
-    }
     let robot = Arc::new(ur5_allegro::load(spec.data_dir.as_deref())?);
     let data = spec.data_dir.as_deref().expect("ur5_allegro::load checked the data dir");
     let floating = ur5_allegro::load_floating(Some(data))?;
@@ -237,18 +230,20 @@ fn build_allegro_assets(spec: &EnvSpec) -> Result<Assets> {
         Some(o) => Some(objects::resolve_object_id(o, Some(data))?),
         None => None,
     };
+    let task_sequence = |id: &str| if id == kind.default_object() { kind.allegro_sequence() } else { None };
     let sequence = match (&spec.trajectory, &object_id) {
         (Some(t), _) => t.clone(),
-        (None, Some(id)) => default_sequence(id)
+        (None, Some(id)) => task_sequence(id)
+            .or_else(|| default_sequence(id))
             .ok_or_else(|| VividexError::Value(format!("no default Allegro sequence for object '{id}': pass trajectory")))?
             .to_string(),
-        (None, None) => default_sequence(kind.default_object()).unwrap().to_string(),
+        (None, None) => task_sequence(kind.default_object()).or_else(|| default_sequence(kind.default_object())).unwrap().to_string(),
     };
     let t = AllegroTrajectory::load(&resolve_trajectory_in(spec, &sequence, "allegro")?)?;
     let id = object_id.unwrap_or_else(|| t.object_name.clone());
     let mut object = objects::load_from_data(data, &id)?;
     Hand::Allegro.adapt_object(&mut object);
-    let params = TaskParams::relocate_sapien();
+    let params = kind.sapien_params();
     let mut reference = Reference::from_trajectory(&t.to_palm_form(&floating)?, Some(&RootFrame { base: rapier3d::na::Isometry3::identity() }));
     if let Some(n) = params.pregrasp_steps {
         reference.start_step = reference.pre_qpos.len().saturating_sub(n);

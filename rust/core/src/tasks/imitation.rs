@@ -363,7 +363,7 @@ impl ImitationTask {
             return Err(VividexError::Value("reward variant 'sapien' needs hand 'allegro' (its penalties track an arm)".into()));
         }
         let mut scene = Scene::new(robot, Some(object), config.sim.clone())?;
-        let task_scene = TaskScene::build(&config.task, &mut scene)?;
+        let task_scene = TaskScene::build(&config.task, &mut scene, &config.params)?;
         let initial = scene.snapshot();
         let mut task = ImitationTask {
             episode: augment(&reference, Some(&root), &Isometry3::identity(), Vector3::new(0.0, 0.0, 0.2), &config.params.tail),

@@ -70,6 +70,26 @@ impl TaskKind {
         }
     }
 
+    /// The task's constants in the SAPIEN scene (UR5 + Allegro, `params.rs`).
+    pub fn sapien_params(&self) -> TaskParams {
+        match self {
+            TaskKind::Relocate => TaskParams::relocate_sapien(),
+            TaskKind::Pour(_) => TaskParams::pour_sapien(),
+            TaskKind::PlaceInside => TaskParams::place_inside_sapien(),
+        }
+    }
+
+    /// The Allegro reference of the task in `<data_dir>/trajectories/allegro` when neither
+    /// trajectory nor another object is given (`None`: the object's Protocol #1 sequence).
+    /// [SP] ships `pour.npz` (025_mug) and `place.npz` (011_banana).
+    pub fn allegro_sequence(&self) -> Option<&'static str> {
+        match self {
+            TaskKind::Relocate => None,
+            TaskKind::Pour(_) => Some("pour"),
+            TaskKind::PlaceInside => Some("place"),
+        }
+    }
+
     /// The object of the task when none is given. [MJ] pour 025_mug, place inside 011_banana.
     pub fn default_object(&self) -> &'static str {
         match self {
@@ -105,12 +125,13 @@ pub enum TaskScene {
 pub const CONTAINER_OBSERVATION: usize = 12;
 
 impl TaskScene {
-    /// Adds the task's bodies to `scene` (before its reset snapshot is taken).
-    pub fn build(kind: &TaskKind, scene: &mut Scene) -> Result<Self> {
+    /// Adds the task's bodies to `scene` (before its reset snapshot is taken), the container at
+    /// `params.container_xy`.
+    pub fn build(kind: &TaskKind, scene: &mut Scene, params: &TaskParams) -> Result<Self> {
         Ok(match kind {
             TaskKind::Relocate => TaskScene::Relocate,
-            TaskKind::Pour(o) => TaskScene::Pour(PourScene::build(scene, *o)?),
-            TaskKind::PlaceInside => TaskScene::PlaceInside(PlaceScene::build(scene)?),
+            TaskKind::Pour(o) => TaskScene::Pour(PourScene::build(scene, *o, params.container_xy)?),
+            TaskKind::PlaceInside => TaskScene::PlaceInside(PlaceScene::build(scene, params.container_xy)?),
         })
     }
 

@@ -104,6 +104,23 @@ pub mod sapien {
     /// relocate tails of all 284 `trajectories/allegro/ycb-*.npz` end (0.2 m above the table,
     /// over the start, to 3e-9 m); the spec gives no [SP] goal distribution.
     pub const GOAL_OFFSET: [f64; 3] = [0.0, 0.0, 0.2];
+
+    /// Pour: the mug's start (x, y) at stage 0 (m). Ours: the spec gives no [SP] pour scene
+    /// (its `pour.npz` has no container, section 8). The [MJ] layout (mug at (0.22, 0), tank
+    /// 30 cm toward -x and 10 cm toward -y of it) moved so that the tank's far edge stays 2.5 cm
+    /// inside the SAPIEN table's x = 0 edge: tank centre at x = 0.10, mug at x = 0.40; y 0.35
+    /// as the [SP] relocate object (the hand approaches from -y in both scenes). The per-reset
+    /// IK reaches every frame of the pour reference there (palm < 1e-4 m, stages 0-2).
+    pub const POUR_OBJECT_START: (f64, f64) = (0.40, 0.35);
+    /// Place inside: the banana's start (x, y) at stage 0 (m). Ours: the [MJ] layout (below:
+    /// big mug 22 cm toward -x of the banana) where the per-reset IK reaches every frame of the
+    /// reference. Measured (palm FK of the IK'd episode vs the reference palm, stages 0 and 1):
+    /// start (0.35, 0.35) 17 cm off, (0.45, 0.30) 8.3 cm, (0.50, 0.25) 5.7 cm, (0.55, 0.30)
+    /// 6.1 cm, (0.55, 0.25) and (0.55, 0.20) < 1e-4 m: the IK, warm-started frame to frame,
+    /// runs the UR5 elbow into its +2 pi limit in the tail (where the hand turns -90 deg about x
+    /// around the banana over the mug). (0.55, 0.20) puts the mug at (0.33, 0.20), 0.44 m
+    /// from the base, its outer edge 24 cm inside the table's x = 0 edge.
+    pub const PLACE_OBJECT_START: (f64, f64) = (0.55, 0.20);
 }
 
 impl Default for RewardParams {
@@ -185,6 +202,10 @@ pub struct TaskParams {
     /// ranges) when the task needs more than the model's +-0.25 / +-0.2 / [-0.3, 0.5]; `None`
     /// keeps the model's. Ours, not upstream's (see [`PLACE_ROOT_SLIDE_RANGES`]).
     pub root_slide_ranges: Option<[(f64, f64); 3]>,
+    /// World (x, y) of the task's container (m): pour the tank's centre, place inside the big
+    /// mug's ring centre; unused by relocate. [MJ] pour (-0.08, -0.1), place (-0.0008, 0)
+    /// (spec section 6; `pour::TANK_XY`, `place_inside::MUG_XY`).
+    pub container_xy: (f64, f64),
 }
 
 /// Root slide ranges of place inside. The banana reference (`ycb-011_banana-...-141935`, banana at
@@ -222,6 +243,7 @@ impl TaskParams {
             eval_object_radius: 0.01,
             eval_hand_radius: 0.05,
             root_slide_ranges: None,
+            container_xy: (0.0, 0.0),
         }
     }
 
@@ -246,6 +268,7 @@ impl TaskParams {
                 waypoint_spacing: 0.02,
                 goal_z_from_keyframe: true,
             },
+            container_xy: super::pour::TANK_XY,
             ..Self::relocate()
         }
     }
@@ -297,8 +320,51 @@ impl TaskParams {
                 goal_z_from_keyframe: true,
             },
             root_slide_ranges: Some(PLACE_ROOT_SLIDE_RANGES),
+            container_xy: super::place_inside::MUG_XY,
             ..Self::relocate()
         }
+    }
+
+    /// `[MJ]` params moved rigidly so that the object starts at `start` instead of the [MJ]
+    /// `(init_x, 0)`: the world-fixed goal and container keep their offsets from the object's
+    /// nominal start, the jitter ranges are kept. Then the SAPIEN pre-grasp window.
+    fn moved_to_sapien(mj: Self, start: (f64, f64)) -> Self {
+        let (dx, dy) = (start.0 - mj.init_x, start.1 - mj.init_y);
+        Self {
+            init_x: start.0,
+            init_y: start.1,
+            goal_x: (mj.goal_x.0 + dx, mj.goal_x.1 + dx),
+            goal_y: (mj.goal_y.0 + dy, mj.goal_y.1 + dy),
+            container_xy: (mj.container_xy.0 + dx, mj.container_xy.1 + dy),
+            pregrasp_steps: Some(sapien::PREGRASP_STEPS),
+            root_slide_ranges: None,
+            ..mj
+        }
+    }
+
+    /// Pour in the SAPIEN scene (UR5 + Allegro): the [MJ] pour layout ([`Self::pour`]: tank
+    /// 30 cm toward -x and 10 cm toward -y of the mug's nominal start, goal 24.5 cm toward -x and
+    /// 10 cm toward -y of it at the keyframe height, both world-fixed; mug x + U(-0.06, 0.04),
+    /// y + U(0, 0.1) from stage 1; tail: cut at 12 cm lift, tilt about world y to -120 deg;
+    /// 100 steps) around [`sapien::POUR_OBJECT_START`]: tank at (0.10, 0.25), goal (0.155,
+    /// 0.25). Pre-grasp window 15 steps ([SP]). The reference `trajectories/allegro/pour.npz`
+    /// only lifts the mug; the pouring motion is this tail's.
+    pub fn pour_sapien() -> Self {
+        Self::moved_to_sapien(Self::pour(), sapien::POUR_OBJECT_START)
+    }
+
+    /// Place inside in the SAPIEN scene (UR5 + Allegro): the [MJ] place layout
+    /// ([`Self::place_inside`]: big mug 22.08 cm toward -x of the banana's nominal start, goal
+    /// 22 cm toward -x and 2 cm toward -y of it at the keyframe height, both world-fixed;
+    /// banana x + U(-0.05, 0.05), y + U(0, 0.1) from stage 1; tail: cut at 24 cm lift, turn about
+    /// world x to -90 deg, 8 x 2 cm descent; 80 steps) around [`sapien::PLACE_OBJECT_START`]:
+    /// mug at (0.3292, 0.20), goal (0.33, 0.18). Consistent with the reference
+    /// `trajectories/allegro/place.npz`: it is the [MJ] banana sequence
+    /// (`ycb-011_banana-20200820-subject-03-20200820_141935`, the same object motion), whose
+    /// keyframe holds the banana's long axis along world y, so the -90 deg turn about x stands it
+    /// upright over the mug. Pre-grasp window 15 steps ([SP]; the file has 12 pre-grasp frames).
+    pub fn place_inside_sapien() -> Self {
+        Self::moved_to_sapien(Self::place_inside(), sapien::PLACE_OBJECT_START)
     }
 }
 

@@ -95,11 +95,12 @@ pub struct PlaceScene {
 }
 
 impl PlaceScene {
-    /// Adds the big mug to `scene` and samples the object's volume.
-    pub fn build(scene: &mut Scene) -> Result<Self> {
+    /// Adds the big mug (ring centre at `mug_xy` on the table) to `scene` and samples the
+    /// object's volume.
+    pub fn build(scene: &mut Scene, mug_xy: (f64, f64)) -> Result<Self> {
         let spec = scene.object.as_ref().map(|o| o.spec.clone()).ok_or_else(|| VividexError::Value("place inside needs an object".into()))?;
         let points = volume_points(&spec.pieces, VOLUME_GRID)?;
-        let mug_init = Isometry3::translation(MUG_XY.0, MUG_XY.1, 0.0);
+        let mug_init = Isometry3::translation(mug_xy.0, mug_xy.1, 0.0);
         let mug = scene.add_body("big_mug", &mug_pieces(), MUG_MASS, YCB_FRICTION, &mug_init)?;
         Ok(PlaceScene { mug, mug_init, points })
     }

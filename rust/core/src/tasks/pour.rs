@@ -208,14 +208,15 @@ pub struct PourScene {
 }
 
 impl PourScene {
-    /// Adds the tank and the particles to `scene` (whose object is the mug).
-    pub fn build(scene: &mut Scene, options: PourOptions) -> Result<Self> {
+    /// Adds the tank (centre at `tank_xy` on the table) and the particles to `scene` (whose
+    /// object is the mug).
+    pub fn build(scene: &mut Scene, options: PourOptions, tank_xy: (f64, f64)) -> Result<Self> {
         options.check()?;
         let spec = scene.object.as_ref().map(|o| o.spec.clone()).ok_or_else(|| VividexError::Value("pour needs a mug".into()))?;
         let interior = mug_interior(&spec)?;
         let layout = particle_layout(&interior, options.particle_count, options.particle_radius)?;
         scene.line_object_for_particles(&mug_lining(&interior))?;
-        let tank_init = Isometry3::translation(TANK_XY.0, TANK_XY.1, 0.0);
+        let tank_init = Isometry3::translation(tank_xy.0, tank_xy.1, 0.0);
         let tank = scene.add_body("water_tank", &tank_pieces(), TANK_MASS, YCB_FRICTION, &tank_init)?;
         let r = options.particle_radius;
         let mass = PARTICLE_DENSITY * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
