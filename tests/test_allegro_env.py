@@ -2,7 +2,10 @@
 
 Spaces and gymnasium's checker, determinism, the reference replay (what the zero-residual replay
 does, and the 4-step look-ahead replay that lifts), the two rewards, the vector env, a tiny PPO
-run through ``train()``, and the errors.
+run through ``train()``, and the errors. Then ``ViViDex-Pour-v0`` / ``ViViDex-PlaceInside-v0``
+with ``hand="allegro"`` (issue 9): spaces, checker, determinism, the scripted controller that
+follows the reference (``grasp_check.follow_reference_allegro``: the mug poured into the tank,
+the banana carried over the big mug), and their errors.
 """
 
 from __future__ import annotations
@@ -171,9 +174,6 @@ def test_errors(data_dir):
         allegro(data_dir, action_mode="absolute")
     with pytest.raises(ValueError, match="state observation only"):
         allegro(data_dir, obs_mode="pointcloud")
-    for env_id in ("ViViDex-Pour-v0", "ViViDex-PlaceInside-v0"):
-        with pytest.raises(ValueError, match="relocate task only"):
-            gym.make(env_id, hand="allegro", data_dir=data_dir)
     with pytest.raises(ValueError, match="allegro"):
         gym.make(ENV_ID, data_dir=data_dir, reward={"variant": "sapien"})
     with pytest.raises(ValueError, match="variant"):
@@ -209,3 +209,101 @@ def test_pickle_keeps_the_hand(data_dir):
     again = pickle.loads(pickle.dumps(env))
     assert again.hand == "allegro" and again._kwargs["action_mode"] == "joint"
     np.testing.assert_array_equal(env.reset(seed=4)[0], again.reset(seed=4)[0])
+
+
+# --- Pour and place inside with the UR5 + Allegro (issue 9) -------------------------------------
+
+POUR, PLACE = "ViViDex-Pour-v0", "ViViDex-PlaceInside-v0"
+
+
+def allegro_task(env_id, data_dir, **kw):
+    return gym.make(env_id, hand="allegro", data_dir=data_dir, **kw)
+
+
+@pytest.mark.parametrize("env_id,horizon,obj,source", [(POUR, 100, "025_mug", "allegro/pour.npz"),
+                                                       (PLACE, 80, "011_banana", "allegro/place.npz")])
+def test_container_tasks_spaces_and_check_env(data_dir, env_id, horizon, obj, source):
+    from gymnasium.utils.env_checker import check_env
+
+    env = allegro_task(env_id, data_dir)
+    assert env.observation_space.shape == (404,)  # 392 + the container's 12
+    assert env.action_space.shape == (22,)
+    u = env.unwrapped
+    assert u.hand == "allegro" and u.horizon == horizon and u.object_id == obj
+    assert u.reference_source.endswith(source)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (404,) and info["success"] == 0.0
+    np.testing.assert_allclose(obs[392:], 0.0, atol=1e-6)  # the container at rest where it was put
+    check_env(u, skip_render_check=True)
+
+
+@pytest.mark.parametrize("env_id", [POUR, PLACE])
+def test_container_tasks_same_seed_same_episode(data_dir, env_id):
+    def run(seed):
+        env = allegro_task(env_id, data_dir, stage=2, mode="test", reward={"variant": "sapien"})
+        obs = [env.reset(seed=seed)[0]]
+        rng = np.random.default_rng(0)
+        for _ in range(15):
+            obs.append(env.step(rng.uniform(-0.5, 0.5, 22).astype(np.float32))[0])
+        return np.stack(obs)
+
+    a, b = run(5), run(5)
+    assert np.array_equal(a.view(np.uint32), b.view(np.uint32))
+    assert not np.array_equal(a[0], run(6)[0])  # stage 2 moves the object with the seed
+
+
+def follow(env_id, data_dir, seed=0, stage=0, **kw):
+    from vividex_envs.grasp_check import follow_reference_allegro
+
+    env = allegro_task(env_id, data_dir, mode="test", stage=stage, action_mode="joint",
+                       hand_init="reference").unwrapped
+    env.reset(seed=seed)
+    return env, follow_reference_allegro(env, **kw)
+
+
+@pytest.mark.parametrize("stage,seed", [(0, 0), (2, 3)])
+def test_scripted_controller_pours_the_particles_into_the_tank(data_dir, stage, seed):
+    """Measured (stage 0 seed 0 / stage 2 seed 3): lift 13.3 / 13.1 cm, tilt of the mug's axis
+    111 / 120 deg, all 12 particles in the tank at the end (docs/allegro.md: 5 episodes)."""
+    env, r = follow(POUR, data_dir, seed=seed, stage=stage, slow=2.0)
+    tilt = r.axis_angle_to_vertical([0, 0, 1])
+    assert r.max_lift > 0.10, r.max_lift
+    assert tilt.max() > 100.0, tilt.max()
+    assert r.success[-1] >= 0.5, r.success[-1]
+    assert r.tips[np.argmax(tilt)] >= 3  # still held while tilted
+
+
+def test_reference_rate_is_too_fast_for_the_arm_in_the_pour(data_dir):
+    """At the reference's own rate (slow=1) the tilt asks up to 3.5 rad/s of the arm, beyond the
+    joint mode's pi rad/s, and the arm drives lag: the mug slips out when the tilt starts
+    (measured: lift 5.8 cm, tilt 35 deg, no particle in the tank)."""
+    _, r = follow(POUR, data_dir, slow=1.0)
+    assert r.success[-1] == 0.0 and r.max_lift < 0.08
+    assert r.axis_angle_to_vertical([0, 0, 1]).max() < 60.0
+
+
+def test_scripted_controller_carries_the_banana_over_the_mug(data_dir):
+    """With the thumb closed 0.4 / 0.4 / 0.6 / 0.6 rad past the reference grasp (the retargeted
+    thumb stays 4.5 cm off the banana) and the reference at half speed: the banana rises 32.5 cm,
+    passes 2.0 cm from the mug's axis above its rim, slips out in the -90 deg turn and ends with
+    21.9 % of its volume in the mug. The grasp is marginal: 1 of 6 seeds (stages 0-2) gets over
+    the mug, neighbouring settings drop it earlier (docs/allegro.md)."""
+    env, r = follow(PLACE, data_dir, slow=2.0, thumb=(0.4, 0.4, 0.6, 0.6))
+    # TaskParams::place_inside_sapien: the big mug stands 22.08 cm toward -x of the banana's start.
+    mug = np.asarray(env.episode_reference()["object_pos"][0][:2]) + np.array([-0.2208, 0.0])
+    assert r.max_lift > 0.20, r.max_lift
+    high = r.object_pos[:, 2] > 0.15  # above the mug's rim (0.144 m)
+    d = np.linalg.norm(r.object_pos[high, :2] - mug, axis=1)
+    assert d.min() < 0.081, d.min()  # inside the mug's radius, above it
+    assert r.success[-1] > 0.1, r.success[-1]
+
+
+def test_container_task_errors_name_the_value(data_dir):
+    with pytest.raises(ValueError, match="025_mug.*011_banana|011_banana.*025_mug"):
+        allegro_task(POUR, data_dir, object="banana")
+    with pytest.raises(ValueError, match="particle_radius.*0.5"):
+        allegro_task(POUR, data_dir, particle_radius=0.5)
+    with pytest.raises(vividex_envs.UnknownNameError, match="no_such_sequence"):
+        allegro_task(PLACE, data_dir, trajectory="no_such_sequence")
+    with pytest.raises(ValueError, match="action_mode"):
+        allegro_task(PLACE, data_dir, action_mode="absolute")

@@ -242,3 +242,92 @@ def _palm_frame_of(sim, body, p):
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
     ])
     return r.T @ (p - pos)
+
+
+@dataclass
+class ReferenceFollowResult:
+    """Per control step of :func:`follow_reference_allegro` (T steps)."""
+
+    object_pos: np.ndarray  # (T, 3) object body origin
+    object_quat: np.ndarray  # (T, 4) wxyz
+    success: np.ndarray  # (T,) the task's info["success"] (pour: particle fraction, place: volume fraction)
+    tips: np.ndarray  # (T,) thumb, index, middle, ring groups touching the object
+    start_z: float  # object height after the first step (before the hand reaches it)
+    grasp_frame: int  # reference frame where the fingers closed
+
+    @property
+    def max_lift(self) -> float:
+        return float(np.max(self.object_pos[:, 2]) - self.start_z)
+
+    def axis_angle_to_vertical(self, body_axis) -> np.ndarray:
+        """(T,) angle (deg) between the world z axis and the object's ``body_axis``."""
+        w, x, y, z = self.object_quat.T
+        r = np.stack([
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ], -2)
+        a = np.asarray(body_axis, float)
+        return np.degrees(np.arccos(np.clip((r @ (a / np.linalg.norm(a)))[:, 2], -1, 1)))
+
+
+def follow_reference_allegro(env, lookahead: int = 4, slow: float = 2.0, rise: float = 0.001,
+                             close_steps: int = 10, thumb=(0.0, 0.0, 0.0, 0.0),
+                             extra_steps: int = 10) -> ReferenceFollowResult:
+    """Scripted controller that follows an Allegro episode's augmented reference (docs/allegro.md).
+
+    ``env``: a ``hand="allegro"`` env (unwrapped) made with ``action_mode="joint"``,
+    ``hand_init="reference"``, ``mode="test"``, just reset. The palm follows the reference's arm
+    joints (the task's per-reset IK) with the fingers open up to the *grasp frame*, the first
+    frame where the reference object rose ``rise`` m; there the fingers close to the reference
+    grasp (+ ``thumb`` rad on the thumb joints 12..15) in ``close_steps`` steps, then the rest of
+    the reference plays ``slow`` times slower (linear interpolation between frames; the
+    reference's own rate asks the arm for up to 3.5 rad/s in the pour's tilt, beyond the joint
+    mode's pi rad/s). The arm targets the schedule ``lookahead`` steps ahead: the drives lag by
+    damping / stiffness = 0.2 s = 4 control steps. It runs past the env's horizon (test mode
+    does not stop there) until the schedule ends, plus ``extra_steps``.
+    """
+    ref = env.episode_reference()
+    pre, man = np.asarray(ref["pre_qpos"]), np.asarray(ref["qpos"])
+    p = len(pre)
+    frames = np.concatenate([pre, man[1:]])  # the task's reference_qpos(t): man[0] is the pre-grasp frame
+    obj_z = np.concatenate([[ref["object_pos"][0][2]] * p, np.asarray(ref["object_pos"])[1:, 2]])
+    lo, hi = np.asarray(_vividex.Simulator(data_dir=str(env._kwargs["data_dir"]), hand="allegro").joint_ranges).T
+    grasp = int(np.argmax(obj_z > obj_z[0] + rise)) or len(frames) - 1
+    th = np.zeros(16)
+    th[12:] = thumb
+    open_hand = np.clip(0.0, lo[6:], hi[6:])
+    sched = [(float(t), open_hand) for t in range(grasp + 1)]
+    for k in range(close_steps):
+        a = (k + 1) / close_steps
+        sched.append((float(grasp), (1 - a) * open_hand + a * (frames[grasp][6:] + th)))
+    s = float(grasp)
+    while s < len(frames) - 1:
+        s = min(s + 1.0 / slow, len(frames) - 1)
+        sched.append((s, frames[int(np.floor(s))][6:] + th))
+    sched += [sched[-1]] * extra_steps
+
+    def arm_at(s):
+        i = int(np.floor(s))
+        j = min(i + 1, len(frames) - 1)
+        return (1 - (s - i)) * frames[i][:6] + (s - i) * frames[j][:6]
+
+    dt = env._task.control_dt
+    cur = frames[0][:6].copy()
+    rows = []
+    for t, (_, fingers) in enumerate(sched):
+        target = arm_at(sched[min(t + lookahead, len(sched) - 1)][0])
+        a = np.zeros(22)
+        a[:6] = np.clip((target - cur) / (np.pi * dt), -1, 1)  # joint mode: a * pi rad/s over dt
+        cur = cur + a[:6] * np.pi * dt
+        a[6:] = np.clip(2 * (np.clip(fingers, lo[6:], hi[6:]) - lo[6:]) / (hi[6:] - lo[6:]) - 1, -1, 1)
+        _, _, terminated, _, info = env.step(a)
+        rows.append((info["object_pos"], info["object_quat"], info["success"], int(np.sum(info["fingertip_contact"][:4]))))
+        if terminated:
+            break
+    return ReferenceFollowResult(
+        object_pos=np.array([r[0] for r in rows]), object_quat=np.array([r[1] for r in rows]),
+        success=np.array([r[2] for r in rows]), tips=np.array([r[3] for r in rows]), start_z=float(rows[0][0][2]),
+        grasp_frame=grasp,
+    )
+
