@@ -225,8 +225,11 @@ def allegro_task(env_id, data_dir, **kw):
 def test_container_tasks_spaces_and_check_env(data_dir, env_id, horizon, obj, source):
     from gymnasium.utils.env_checker import check_env
 
+    from vividex_envs.envs.pour import ALLEGRO_CONTAINER_OBSERVATION_LAYOUT
+
     env = allegro_task(env_id, data_dir)
     assert env.observation_space.shape == (404,)  # 392 + the container's 12
+    assert sum(n for _, n in ALLEGRO_CONTAINER_OBSERVATION_LAYOUT) == 404
     assert env.action_space.shape == (22,)
     u = env.unwrapped
     assert u.hand == "allegro" and u.horizon == horizon and u.object_id == obj
@@ -250,6 +253,17 @@ def test_container_tasks_same_seed_same_episode(data_dir, env_id):
     a, b = run(5), run(5)
     assert np.array_equal(a.view(np.uint32), b.view(np.uint32))
     assert not np.array_equal(a[0], run(6)[0])  # stage 2 moves the object with the seed
+
+
+@pytest.mark.parametrize("env_id", [POUR, PLACE])
+def test_container_tasks_vector_env(data_dir, env_id):
+    venv = gym.make_vec(env_id, num_envs=2, hand="allegro", data_dir=data_dir, stage=1, num_threads=1)
+    assert venv.single_observation_space.shape == (404,) and venv.single_action_space.shape == (22,)
+    obs, _ = venv.reset(seed=3)
+    np.testing.assert_array_equal(obs[1], allegro_task(env_id, data_dir, stage=1).reset(seed=4)[0])
+    for _ in range(3):
+        obs, rew, *_ = venv.step(np.zeros((2, 22)))
+    assert obs.shape == (2, 404) and np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
 
 
 def follow(env_id, data_dir, seed=0, stage=0, **kw):

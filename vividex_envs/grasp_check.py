@@ -292,7 +292,8 @@ def follow_reference_allegro(env, lookahead: int = 4, slow: float = 2.0, rise: f
     p = len(pre)
     frames = np.concatenate([pre, man[1:]])  # the task's reference_qpos(t): man[0] is the pre-grasp frame
     obj_z = np.concatenate([[ref["object_pos"][0][2]] * p, np.asarray(ref["object_pos"])[1:, 2]])
-    lo, hi = np.asarray(_vividex.Simulator(data_dir=str(env._kwargs["data_dir"]), hand="allegro").joint_ranges).T
+    sim = _vividex.Simulator(data_dir=str(env._kwargs["data_dir"]), hand="allegro")
+    lo, hi = np.asarray(sim.joint_ranges).T
     grasp = int(np.argmax(obj_z > obj_z[0] + rise)) or len(frames) - 1
     th = np.zeros(16)
     th[12:] = thumb
@@ -322,7 +323,8 @@ def follow_reference_allegro(env, lookahead: int = 4, slow: float = 2.0, rise: f
         cur = cur + a[:6] * np.pi * dt
         a[6:] = np.clip(2 * (np.clip(fingers, lo[6:], hi[6:]) - lo[6:]) / (hi[6:] - lo[6:]) - 1, -1, 1)
         _, _, terminated, _, info = env.step(a)
-        rows.append((info["object_pos"], info["object_quat"], info["success"], int(np.sum(info["fingertip_contact"][:4]))))
+        tips = int(np.sum(info["fingertip_contact"][:4]))
+        rows.append((info["object_pos"], info["object_quat"], info["success"], tips))
         if terminated:
             break
     return ReferenceFollowResult(

@@ -1,4 +1,5 @@
-"""ViViDex-PlaceInside-v0: put a banana into a large mug with the Adroit hand."""
+"""ViViDex-PlaceInside-v0: put a banana into a large mug with the Adroit hand (or the Allegro hand on
+a UR5 arm, ``hand="allegro"``)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ PLACE_INSIDE_OBSERVATION_LAYOUT = POUR_OBSERVATION_LAYOUT
 
 
 class PlaceInsideEnv(_ContainerTaskEnv):
-    """Place the 011_banana inside a large mug with the 30-DoF Adroit hand, imitating a human
+    """Place the 011_banana inside a large mug with the 30-DoF Adroit hand (default) or the
+    Allegro hand on a UR5 arm (`hand="allegro"`, see "Allegro hand" below), imitating a human
     video (ViViDex, Chen et al., ICRA 2025, Table III "place inside").
 
     ## Description
@@ -59,14 +61,36 @@ class PlaceInsideEnv(_ContainerTaskEnv):
     Those of `ViViDex-Relocate-v0` (`object` defaults to `011_banana`; `trajectory` to the
     upstream place sequence when `data_dir` is set).
 
-    `hand="allegro"` raises `ValueError`: the SAPIEN version's pour and place references
-    (`trajectories/allegro/pour.npz`, `place.npz`) have no containers (spec section 8: their tails
-    only lift the object to 0.2 m), and this task's containers stand at MuJoCo-table positions
-    (tank at (-0.08, -0.1), big mug at (0.01, 0)), at or beyond the edge of the SAPIEN table
-    (x from 0 to 1.125 m) and away from the UR5's workspace there.
+    `hand` is `"adroit"` (default, everything above) or `"allegro"` (below; needs `data_dir`).
+
+    ## Allegro hand (`hand="allegro"`)
+    The UR5 + Allegro in the SAPIEN scene of `ViViDex-Relocate-v0(hand="allegro")`, with the [MJ]
+    place layout moved onto the SAPIEN table (`TaskParams::place_inside_sapien` in
+    `rust/core/src/tasks/params.rs`; the spec has no [SP] place scene). The reference
+    `trajectories/allegro/place.npz` is the [MJ] banana sequence's human motion retargeted to the
+    Allegro (same object poses); besides the usual keys it holds `base_pos` / `base_quat`, the
+    palm's position and orientation (wxyz), equal to the floating hand's FK of `robot_qpos` (to
+    1e-15), and it has no tail: its banana rises 35 cm and holds still, long axis along world y.
+
+    | | `hand="adroit"` | `hand="allegro"` |
+    |---|---|---|
+    | Reference | `trajectories/ycb/ycb-011_banana-...-141935` | `trajectories/allegro/place.npz` |
+    | Banana start (stage 0) | (0.22, 0) | (0.55, 0.20): where the per-reset IK reaches every frame |
+    | Big mug (fixed) | (-0.0008, 0) | (0.3292, 0.20): banana - (0.2208, 0), as [MJ] |
+    | Goal (fixed, keyframe height) | (0, -0.02) | (0.33, 0.18): banana - (0.22, 0.02), as [MJ] |
+    | Randomisation from stage 1 | banana x + U(-0.05, 0.05), y + U(0, 0.1) | same offsets |
+    | Tail | cut at 24 cm lift, turn about world x to -90 deg, 8 x 2 cm down | same |
+    | Pre-grasp window | from the first frame with ARTz > 0 | 15 steps ([SP]; the file has 12 pre-grasp frames) |
+    | Observation | 358 | 404 (`pour.ALLEGRO_CONTAINER_OBSERVATION_LAYOUT`): the 392-D Allegro vector, then the mug's 12 |
+    | Actions | 30-D | 22-D `twist` (default) / `joint` / `relative` |
+
+    Success is the same volume fraction in the mug's cylinder. The retargeted banana grasp is
+    weak in simulation (its thumb stays 4.5 cm off the banana): a scripted controller along the
+    reference with the thumb closed further carries the banana over the mug in 1 of 6 tested
+    episodes (docs/allegro.md).
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release; `hand="allegro"` added.
     """
 
     TASK = "place_inside"

@@ -1,11 +1,12 @@
-"""ViViDex-Pour-v0: pour particles from a mug into a container with the Adroit hand."""
+"""ViViDex-Pour-v0: pour particles from a mug into a container with the Adroit hand (or the Allegro
+hand on a UR5 arm, ``hand="allegro"``)."""
 
 from __future__ import annotations
 
 import os
 from typing import Any
 
-from vividex_envs.envs.relocate import OBSERVATION_LAYOUT, RelocateEnv
+from vividex_envs.envs.relocate import ALLEGRO_OBSERVATION_LAYOUT, OBSERVATION_LAYOUT, RelocateEnv
 from vividex_envs.vector import RelocateVectorEnv
 
 #: The 358-D state observation: relocate's 346 dims, then the container's state (12).
@@ -14,6 +15,9 @@ CONTAINER_LAYOUT: tuple[tuple[str, int], ...] = (
     ("container_qvel", 6),
 )
 POUR_OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = OBSERVATION_LAYOUT + CONTAINER_LAYOUT
+#: The 404-D state observation with ``hand="allegro"``: the Allegro relocate vector (392), then
+#: the container's state (12). Pour and place inside alike.
+ALLEGRO_CONTAINER_OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = ALLEGRO_OBSERVATION_LAYOUT + CONTAINER_LAYOUT
 
 
 class _ContainerTaskEnv(RelocateEnv):
@@ -35,8 +39,9 @@ class _ContainerTaskEnv(RelocateEnv):
 
 
 class PourEnv(_ContainerTaskEnv):
-    """Pour particles from the 025_mug into a container with the 30-DoF Adroit hand, imitating a
-    human video (ViViDex, Chen et al., ICRA 2025, Table III "pour").
+    """Pour particles from the 025_mug into a container with the 30-DoF Adroit hand (default) or
+    the Allegro hand on a UR5 arm (`hand="allegro"`, see "Allegro hand" below), imitating a human
+    video (ViViDex, Chen et al., ICRA 2025, Table III "pour").
 
     ## Description
     The mug stands on the table with particles in it; a free tank (0.15 m x 0.15 m, 2.5 kg, the
@@ -93,14 +98,34 @@ class PourEnv(_ContainerTaskEnv):
 
     Particles that do not fit below the mug's rim are a `ValueError` (e.g. 300 of radius 4 mm fit).
 
-    `hand="allegro"` raises `ValueError`: the SAPIEN version's pour and place references
-    (`trajectories/allegro/pour.npz`, `place.npz`) have no containers (spec section 8: their tails
-    only lift the object to 0.2 m), and this task's containers stand at MuJoCo-table positions
-    (tank at (-0.08, -0.1), big mug at (0.01, 0)), at or beyond the edge of the SAPIEN table
-    (x from 0 to 1.125 m) and away from the UR5's workspace there.
+    `hand` is `"adroit"` (default, everything above) or `"allegro"` (below; needs `data_dir`).
+
+    ## Allegro hand (`hand="allegro"`)
+    The UR5 + Allegro in the SAPIEN scene of `ViViDex-Relocate-v0(hand="allegro")` (22-D arm
+    actions, SAPIEN table 1.125 x 1.08 m centred at (0.5625, 0), robot base (0.765, -0.09, 0),
+    20 Hz), with the [MJ] pour layout moved onto that table (`TaskParams::pour_sapien` in
+    `rust/core/src/tasks/params.rs`; the spec has no [SP] pour scene):
+
+    | | `hand="adroit"` | `hand="allegro"` |
+    |---|---|---|
+    | Reference | `trajectories/ycb/ycb-025_mug-...-150949` | `trajectories/allegro/pour.npz` (the same human video retargeted to the Allegro; it only lifts the mug, the tilt is the tail's, as for the Adroit) |
+    | Mug start (stage 0) | (0.22, 0) | (0.40, 0.35) |
+    | Tank centre (fixed) | (-0.08, -0.1) | (0.10, 0.25): mug - (0.30, 0.10), as [MJ] |
+    | Goal (fixed, keyframe height) | (-0.025, -0.1) | (0.155, 0.25): mug - (0.245, 0.10), as [MJ] |
+    | Randomisation from stage 1 | mug x + U(-0.06, 0.04), y + U(0, 0.1) | same offsets |
+    | Tail | cut at 12 cm lift, tilt about world y to -120 deg | same |
+    | Pre-grasp window | from the first frame with ARTz > 0 | 15 steps ([SP]) |
+    | Observation | 358 | 404 (`ALLEGRO_CONTAINER_OBSERVATION_LAYOUT`): the 392-D Allegro vector, then the tank's 12 |
+    | Actions | 30-D | 22-D `twist` (default) / `joint` / `relative` |
+    | Object material | density 1250, friction 1 | density 1000, friction 1.5 ([SP]) |
+
+    Success is the same particle fraction in the tank's frame. A scripted controller along the
+    reference (`grasp_check.follow_reference_allegro`, the reference at half speed) lifts the mug
+    13 cm, tilts it 111-120 deg and pours 11-12 of the 12 particles into the tank in 5 of 5 tested
+    episodes; at the reference's own rate the arm loses the mug (docs/allegro.md).
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release; `hand="allegro"` added.
     """
 
     TASK = "pour"

@@ -307,8 +307,9 @@ class RelocateEnv(gym.Env):
     (0.5625, 0), object density 1000 and friction 1.5. The reference is
     `<data_dir>/trajectories/allegro/<sequence>.npz` (same sequence names as `trajectories/ycb`;
     npz paths work too); its palm poses are augmented with the object and turned into arm joints
-    by IK at every reset. Relocate only: Pour / PlaceInside raise `ValueError` (the [SP] pour and
-    place references have no containers). State observations only (`obs_mode="state"`); `render()`
+    by IK at every reset. `ViViDex-Pour-v0` / `ViViDex-PlaceInside-v0` take `hand="allegro"` too
+    (their docstrings: the [SP] references `pour.npz` / `place.npz`, the containers moved onto the
+    SAPIEN table). State observations only (`obs_mode="state"`); `render()`
     draws the SAPIEN table, the object and the hand's primitive shapes, not the arm.
 
     Actions, `Box(-1, 1, (22,), float32)`, by `action_mode`:
