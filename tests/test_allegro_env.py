@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import vividex_envs  # noqa: F401  (registers the envs)
-from vividex_envs import _vividex
+from vividex_envs import UnknownNameError, _vividex
 from vividex_envs.envs.relocate import ALLEGRO_OBSERVATION_LAYOUT, observation_slices
 
 ENV_ID = "ViViDex-Relocate-v0"
@@ -172,8 +172,8 @@ def test_errors(data_dir):
         gym.make(ENV_ID, hand="allegro")  # no data_dir, VIVIDEX_DATA unset (conftest)
     with pytest.raises(ValueError, match="action_mode"):
         allegro(data_dir, action_mode="absolute")
-    with pytest.raises(ValueError, match="state observation only"):
-        allegro(data_dir, obs_mode="pointcloud")
+    with pytest.raises(UnknownNameError, match="sapien_back"):
+        allegro(data_dir, obs_mode="pointcloud", point_cloud={"cameras": ["sapien_back"]})
     with pytest.raises(ValueError, match="allegro"):
         gym.make(ENV_ID, data_dir=data_dir, reward={"variant": "sapien"})
     with pytest.raises(ValueError, match="variant"):
@@ -317,7 +317,61 @@ def test_container_task_errors_name_the_value(data_dir):
         allegro_task(POUR, data_dir, object="banana")
     with pytest.raises(ValueError, match="particle_radius.*0.5"):
         allegro_task(POUR, data_dir, particle_radius=0.5)
-    with pytest.raises(vividex_envs.UnknownNameError, match="no_such_sequence"):
+    with pytest.raises(UnknownNameError, match="no_such_sequence"):
         allegro_task(PLACE, data_dir, trajectory="no_such_sequence")
     with pytest.raises(ValueError, match="action_mode"):
         allegro_task(PLACE, data_dir, action_mode="absolute")
+
+
+# --- Point clouds with the UR5 + Allegro -----------------------------------------------------
+
+
+@pytest.mark.parametrize("env_id", [ENV_ID, POUR, PLACE])
+def test_point_clouds_of_the_sapien_scene(data_dir, env_id):
+    """The SAPIEN camera (`sapien_front`, 640 x 360, fovy 42.5) and crop box by default; the
+    object and the hand both seen (measured at reset, relocate / pour / place: 833 / 849 / 454
+    object points of 2048, the rest hand)."""
+    env = gym.make(env_id, hand="allegro", data_dir=data_dir, obs_mode="state+pointcloud", hand_init="reference")
+    u = env.unwrapped
+    assert env.observation_space["point_cloud"].shape == (2048, 3)
+    assert env.observation_space["agent_pos"].shape == (44,)  # 22 joints, 22 velocities
+    cams = u._task.point_cloud_cameras()
+    assert [c["name"] for c in cams] == ["sapien_front"] and (cams[0]["width"], cams[0]["height"]) == (640, 360)
+    obs, _ = env.reset(seed=0)
+    assert obs["state"].shape == ((392,) if env_id == ENV_ID else (404,))
+    src = u.point_cloud_sources()
+    assert (src == 0).sum() > 200 and (src == 1).sum() > 200 and (src == 255).sum() == 0
+    pts, _ = u.fused_point_cloud()
+    lo, hi = np.array([0.0, -0.5, 0.005]), np.array([1.125, 0.5, 1.0])  # [SP] crop box
+    assert np.all(pts > lo) and np.all(pts < hi)
+    # The object's points lie around the object.
+    obj = pts[u.fused_point_cloud()[1] == 0]
+    assert np.linalg.norm(obj.mean(0)[:2] - u.episode_reference()["object_pos"][0][:2]) < 0.05
+
+
+def test_allegro_hand_frame_features_and_seeding(data_dir):
+    def run(seed, frame):
+        env = allegro(data_dir, obs_mode="pointcloud", point_cloud={"frame": frame, "num_points": 256}, stage=2)
+        obs = [env.reset(seed=seed)[0]["point_cloud"]]
+        for _ in range(3):
+            obs.append(env.step(np.zeros(22))[0]["point_cloud"])
+        return np.stack(obs)
+
+    a = run(1, "hand")
+    assert a.shape == (4, 256, 18)  # p, then p in the palm and the 4 fingertip frames
+    assert np.array_equal(a, run(1, "hand")) and not np.array_equal(a, run(2, "hand"))
+    assert run(1, "all").shape == (4, 256, 21)
+    # Palm-frame coordinates: the hand's own points sit within 25 cm of the palm.
+    env = allegro(data_dir, obs_mode="pointcloud", point_cloud={"frame": "hand", "num_points": 512}).unwrapped
+    pc = env.reset(seed=0)[0]["point_cloud"]
+    hand = env.point_cloud_sources() == 1
+    assert np.linalg.norm(pc[hand, 3:6], axis=1).max() < 0.25
+
+
+def test_allegro_point_clouds_in_the_vector_env(data_dir):
+    venv = gym.make_vec(POUR, num_envs=2, hand="allegro", data_dir=data_dir, obs_mode="pointcloud",
+                        point_cloud={"num_points": 128}, num_threads=1)
+    obs, _ = venv.reset(seed=0)
+    assert obs["point_cloud"].shape == (2, 128, 3) and obs["agent_pos"].shape == (2, 44)
+    single = gym.make(POUR, hand="allegro", data_dir=data_dir, obs_mode="pointcloud", point_cloud={"num_points": 128})
+    np.testing.assert_array_equal(obs["point_cloud"][1], single.reset(seed=1)[0]["point_cloud"])

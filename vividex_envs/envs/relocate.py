@@ -283,12 +283,12 @@ class RelocateEnv(gym.Env):
     | `num_points` | 2048 | N (upstream BC: 2048; DP3: 512) |
     | `sampling` | `"uniform"` | `"uniform"` (random without replacement, upstream) or `"fps"` (farthest point) |
     | `frame` | `"world"` | `"world"`, `"target"`, `"hand"` or `"all"` |
-    | `cameras` | `["front", "left", "right"]` | upstream camera names or dicts `{"name", "pos", "quat" (wxyz) or "target", "fovy", "resolution"}` |
-    | `resolution` | 256 | int or (width, height) for every camera |
-    | `fovy` | 45 | vertical field of view (degrees) for every camera |
+    | `cameras` | `["front", "left", "right"]` (Allegro: `["sapien_front"]`) | camera names (`front`, `left`, `right`, `sapien_front`) or dicts `{"name", "pos", "quat" (wxyz) or "target", "fovy", "resolution"}` |
+    | `resolution` | 256 (Allegro: (640, 360)) | int or (width, height) for every camera |
+    | `fovy` | 45 (Allegro: 42.5) | vertical field of view (degrees) for every camera |
     | `depth_noise` | 0.0 | std (m) of Gaussian noise on each depth pixel |
-    | `crop_z_min` | 0.0012 | points at or below this height (m) are dropped (the table) |
-    | `crop_box` | None | ((xmin, ymin, zmin), (xmax, ymax, zmax)) world box points must lie in |
+    | `crop_z_min` | 0.0012 (Allegro: 0.005) | points at or below this height (m) are dropped (the table) |
+    | `crop_box` | None (Allegro: ((0, -0.5, 0.005), (1.125, 0.5, 1.0))) | ((xmin, ymin, zmin), (xmax, ymax, zmax)) world box points must lie in |
     | `hand_geometry` | `"visual"` | `"visual"` (upstream's visual meshes) or `"collision"` (the physics shapes) |
     | `hand_mesh_cell` | 0.0 | vertex-clustering cell (m) applied to the hand meshes before decimation (0: none) |
     | `mesh_error` | 0.0005 | surface deviation (m) within which the object and hand meshes are decimated for depth (0: exact meshes) |
@@ -309,8 +309,17 @@ class RelocateEnv(gym.Env):
     npz paths work too); its palm poses are augmented with the object and turned into arm joints
     by IK at every reset. `ViViDex-Pour-v0` / `ViViDex-PlaceInside-v0` take `hand="allegro"` too
     (their docstrings: the [SP] references `pour.npz` / `place.npz`, the containers moved onto the
-    SAPIEN table). State observations only (`obs_mode="state"`); `render()`
-    draws the SAPIEN table, the object and the hand's primitive shapes, not the arm.
+    SAPIEN table). `render()` draws the SAPIEN table, the object and the hand's primitive shapes,
+    not the arm (default view: the point-cloud camera's pose, below).
+
+    Point clouds (`obs_mode="pointcloud"` / `"state+pointcloud"`): the same keys with the SAPIEN
+    scene's defaults (docs/pointcloud.md): one camera `"sapien_front"` ([SP] 640 x 360, fovy 42.5
+    deg; pose ours: at (-0.35, 0.3, 0.8) looking at (0.4, 0.15, 0.1), over the table from its
+    x = 0 edge), [SP]'s crop box x (0, 1.125), y (-0.5, 0.5), z (0.005, 1.0) (`crop_z_min` 0.005);
+    camera dicts default to 640 x 360 and 42.5 deg. The hand is drawn from its collision shapes
+    (the URDF's visual meshes are not loaded), the arm not at all. `agent_pos` is 44-D (22 joint
+    positions, 22 velocities); `"hand"` features use the palm and the 4 fingertip frames (C = 18,
+    `"all"` C = 21).
 
     Actions, `Box(-1, 1, (22,), float32)`, by `action_mode`:
 
@@ -399,9 +408,6 @@ class RelocateEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
-        if hand == "allegro" and obs_mode != "state":
-            raise ValueError("hand='allegro' has the state observation only (obs_mode='state'): the point-cloud "
-                             "hand frames and meshes are the Adroit hand's")
         self.render_mode = render_mode
         self._render = {"camera": render_camera, "width": int(render_size[0]), "height": int(render_size[1])}
         self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,

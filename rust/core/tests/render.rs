@@ -128,3 +128,40 @@ fn timing_of_one_observation() {
     scene.step();
     eprintln!("one control step: {:.3} ms", t.elapsed().as_secs_f64() * 1e3);
 }
+
+/// The UR5 + Allegro in the SAPIEN scene: its camera and crop box (`PointCloudConfig::sapien`),
+/// the object seen on its surface, the hand drawn from its collision shapes, hand-frame features
+/// over the palm and the 4 fingertips.
+#[test]
+fn allegro_point_cloud_in_the_sapien_scene() {
+    let Some(dir) = data_dir() else { return };
+    let robot = Arc::new(vividex_core::model::ur5_allegro::load(Some(&dir)).unwrap());
+    let q0 = vividex_core::model::ur5_allegro::initial_qpos(&robot);
+    let mut scene = Scene::new(robot, Some(objects::builtin("004_sugar_box").unwrap()), SimConfig::sapien()).unwrap();
+    scene.set_qpos(&q0).unwrap(); // the UR5 start pose: palm at (0.65, 0.33, 0.17)
+    let centre = Vector3::new(0.35f32, 0.35, 0.0875);
+    scene.set_object_pose(&Isometry3::translation(0.35, 0.35, 0.0875));
+    let cfg = PointCloudConfig { features: FrameFeatures::Hand, ..PointCloudConfig::sapien() };
+    let mut obs = PointCloudObserver::new(cfg, &scene, 0).unwrap();
+    assert_eq!(obs.geometry.hand, HandGeometry::Collision, "the URDF's visual meshes are not loaded");
+    assert_eq!(obs.channels(), 18);
+    let (pts, src) = obs.fuse(&scene);
+    let (pts, src) = (pts.to_vec(), src.to_vec());
+    let half = Vector3::new(0.019f32, 0.0445, 0.0875);
+    let (mut n_obj, mut n_hand) = (0, 0);
+    for (p, s) in pts.iter().zip(&src) {
+        assert!(p.x > 0.0 && p.x < 1.125 && p.y.abs() < 0.5 && p.z > 0.005 && p.z < 1.0, "outside the [SP] crop box: {p:?}");
+        match s {
+            PointSource::Object => {
+                n_obj += 1;
+                let q = (p.coords - centre).abs() - half;
+                let outside = q.map(|x| x.max(0.0)).norm();
+                let dist = if outside > 0.0 { outside } else { -q.max() };
+                assert!(dist < 5e-4, "object point {p:?} is {dist} m off the box surface");
+            }
+            PointSource::Hand => n_hand += 1,
+        }
+    }
+    assert!(n_obj > 500 && n_hand > 500, "{n_obj} object and {n_hand} hand points");
+    assert_eq!(obs.observe(&scene, &Vector3::new(0.35, 0.35, 0.2)).len(), 2048 * 18);
+}

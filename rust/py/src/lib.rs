@@ -281,8 +281,8 @@ impl TaskEnv {
     ) -> PyResult<Self> {
         guard(|| {
             let mode_v = vision::obs_mode(obs_mode)?;
-            let pc = vision::point_cloud_config(point_cloud)?;
             let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim, hand_init, task_options, hand)?;
+            let pc = vision::point_cloud_config(point_cloud, spec.hand)?;
             let assets = Arc::new(build_assets(&spec).map_err(to_py)?);
             let task = assets.instantiate(seed).map_err(to_py)?;
             let observer = if mode_v.has_point_cloud() { Some(PointCloudObserver::new(pc, &task.scene, seed).map_err(to_py)?) } else { None };
@@ -299,7 +299,7 @@ impl TaskEnv {
     /// (num_points, channels) of `point_cloud` observations (None in state mode).
     #[getter]
     fn point_cloud_shape(&self) -> Option<(usize, usize)> {
-        self.observer.as_ref().map(|o| (o.config.num_points, o.config.features.channels()))
+        self.observer.as_ref().map(|o| (o.config.num_points, o.channels()))
     }
 
     /// Size of `agent_pos` (robot joint positions then velocities).
@@ -371,7 +371,7 @@ impl TaskEnv {
     #[pyo3(signature = (width=480, height=480, camera=None, show_marker=true))]
     fn render_rgb<'py>(&mut self, py: Python<'py>, width: usize, height: usize, camera: Option<&Bound<'py, PyAny>>, show_marker: bool) -> PyResult<Bound<'py, PyArray3<u8>>> {
         guard(|| {
-            let cam = vision::render_camera(camera, width, height)?;
+            let cam = vision::render_camera(camera, width, height, self.task.config.hand)?;
             if self.renderer.is_none() {
                 self.renderer = Some(RgbRenderer::new(&self.task.scene, HandGeometry::Visual).map_err(to_py)?);
             }
@@ -575,8 +575,8 @@ impl BatchEnv {
                 return Err(PyValueError::new_err("num_envs must be >= 1"));
             }
             let mode_v = vision::obs_mode(obs_mode)?;
-            let pc = vision::point_cloud_config(point_cloud)?;
             let spec = make_spec(task, object, trajectory, data_dir, gym_adroit_xml, mode, stage, action_mode, residual_scale, residual_finger_scale, grasp_squeeze, reward, sim, hand_init, task_options, hand)?;
+            let pc = vision::point_cloud_config(point_cloud, spec.hand)?;
             let assets = build_assets(&spec).map_err(to_py)?;
             let tasks = (0..num_envs)
                 .map(|i| assets.instantiate(seed + i as u64))
@@ -640,7 +640,7 @@ impl BatchEnv {
     /// (num_points, channels) of `point_cloud` observations (None in state mode).
     #[getter]
     fn point_cloud_shape(&self) -> Option<(usize, usize)> {
-        self.observers[0].as_ref().map(|o| (o.config.num_points, o.config.features.channels()))
+        self.observers[0].as_ref().map(|o| (o.config.num_points, o.channels()))
     }
 
     /// Size of `agent_pos` (robot joint positions then velocities).
@@ -787,7 +787,7 @@ impl BatchEnv {
     fn render_rgb<'py>(&self, py: Python<'py>, i: usize, width: usize, height: usize, camera: Option<&Bound<'py, PyAny>>, show_marker: bool) -> PyResult<Bound<'py, PyArray3<u8>>> {
         guard(|| {
             let t = self.tasks.get(i).ok_or_else(|| PyValueError::new_err(format!("env index {i} out of range")))?;
-            let cam = vision::render_camera(camera, width, height)?;
+            let cam = vision::render_camera(camera, width, height, t.config.hand)?;
             let mut r = RgbRenderer::new(&t.scene, HandGeometry::Visual).map_err(to_py)?;
             Ok(vision::render_rgb(py, &mut r, t, &cam, show_marker))
         })
@@ -812,7 +812,7 @@ impl BatchEnv {
     }
 
     fn batch_obs<'py>(&self, py: Python<'py>, parts: Vec<vision::ObsParts>) -> PyResult<Bound<'py, PyAny>> {
-        let (np, c) = self.observers[0].as_ref().map(|o| (o.config.num_points, o.config.features.channels())).unwrap_or((0, 0));
+        let (np, c) = self.observers[0].as_ref().map(|o| (o.config.num_points, o.channels())).unwrap_or((0, 0));
         vision::batch_obs_to_py(py, self.obs_mode, parts, np, c)
     }
 }

@@ -5,9 +5,10 @@ use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use vividex_core::render::camera::{upstream_camera, Camera, UPSTREAM_FOVY_DEG, UPSTREAM_RESOLUTION};
+use vividex_core::render::camera::{upstream_camera, Camera, SAPIEN_CAMERA_POS, SAPIEN_CAMERA_TARGET, SAPIEN_FOVY_DEG, SAPIEN_RESOLUTION, UPSTREAM_FOVY_DEG, UPSTREAM_RESOLUTION};
 use vividex_core::render::pointcloud::PointSource;
 use vividex_core::render::{FrameFeatures, HandGeometry, ObsMode, PointCloudConfig, PointCloudObserver, RgbRenderer, Sampling};
+use vividex_core::model::hand::Hand;
 use vividex_core::tasks::imitation::ImitationTask;
 use vividex_core::VividexError;
 
@@ -69,12 +70,19 @@ fn parse_resolution(r: &Bound<'_, PyAny>) -> PyResult<(usize, usize)> {
     }
 }
 
-/// Parses `point_cloud={...}` (None: upstream defaults).
-pub fn point_cloud_config(d: Option<&Bound<'_, PyDict>>) -> PyResult<PointCloudConfig> {
-    let mut c = PointCloudConfig::default();
+/// Parses `point_cloud={...}` (None: the defaults of `hand`: [MJ]'s three cameras for the Adroit
+/// hand, the SAPIEN scene's camera and crop box for the UR5 + Allegro, `PointCloudConfig::sapien`).
+pub fn point_cloud_config(d: Option<&Bound<'_, PyDict>>, hand: Hand) -> PyResult<PointCloudConfig> {
+    let mut c = match hand {
+        Hand::Adroit => PointCloudConfig::default(),
+        Hand::Allegro => PointCloudConfig::sapien(),
+    };
     let Some(d) = d else { return Ok(c) };
-    let mut res = (UPSTREAM_RESOLUTION, UPSTREAM_RESOLUTION);
-    let mut fovy = UPSTREAM_FOVY_DEG;
+    // Camera dicts without their own size / field of view take the hand's scene's.
+    let (mut res, mut fovy) = match hand {
+        Hand::Adroit => ((UPSTREAM_RESOLUTION, UPSTREAM_RESOLUTION), UPSTREAM_FOVY_DEG),
+        Hand::Allegro => (SAPIEN_RESOLUTION, SAPIEN_FOVY_DEG),
+    };
     if let Some(r) = d.get_item("resolution")? {
         res = parse_resolution(&r)?;
     }
@@ -101,7 +109,7 @@ pub fn point_cloud_config(d: Option<&Bound<'_, PyDict>>) -> PyResult<PointCloudC
         }
     }
     let cams: Vec<Camera> = match d.get_item("cameras")? {
-        None => vec!["front", "left", "right"].into_iter().map(|n| upstream_camera(n).unwrap()).collect(),
+        None => c.cameras.clone(),
         Some(list) => {
             let list = list.cast_into::<PyList>().map_err(|_| PyValueError::new_err("point_cloud['cameras'] must be a list of camera names or dicts"))?;
             let mut out = vec![];
@@ -161,7 +169,7 @@ pub fn obs_to_py<'py>(py: Python<'py>, mode: ObsMode, parts: ObsParts, observer:
     }
     d.set_item("agent_pos", PyArray1::from_vec(py, parts.agent_pos.unwrap_or_default()))?;
     let o = observer.ok_or_else(|| PyRuntimeError::new_err("point-cloud mode without an observer"))?;
-    let c = o.config.features.channels();
+    let c = o.channels();
     let pc = PyArray1::from_vec(py, parts.point_cloud.unwrap_or_default()).reshape([o.config.num_points, c])?;
     d.set_item("point_cloud", pc)?;
     Ok(d.into_any())
@@ -208,11 +216,14 @@ pub fn sources_to_py<'py>(py: Python<'py>, o: &PointCloudObserver) -> Bound<'py,
 pub const DEFAULT_RENDER_EYE: [f64; 3] = [0.35, 0.55, 0.45];
 pub const DEFAULT_RENDER_TARGET: [f64; 3] = [-0.05, -0.1, 0.1];
 
-/// The camera of `render_rgb`: an upstream name or a dict as in `point_cloud['cameras']`.
-pub fn render_camera(camera: Option<&Bound<'_, PyAny>>, width: usize, height: usize) -> PyResult<Camera> {
-    let cam = match camera {
-        None => Camera::look_at("render", DEFAULT_RENDER_EYE, DEFAULT_RENDER_TARGET, width, height, UPSTREAM_FOVY_DEG).map_err(to_py)?,
-        Some(c) => {
+/// The camera of `render_rgb`: an upstream name or a dict as in `point_cloud['cameras']`; `None`:
+/// [`DEFAULT_RENDER_EYE`] for the Adroit hand, the SAPIEN scene's depth camera pose
+/// (`SAPIEN_CAMERA_POS`, fovy 42.5 deg) for the UR5 + Allegro.
+pub fn render_camera(camera: Option<&Bound<'_, PyAny>>, width: usize, height: usize, hand: Hand) -> PyResult<Camera> {
+    let cam = match (camera, hand) {
+        (None, Hand::Adroit) => Camera::look_at("render", DEFAULT_RENDER_EYE, DEFAULT_RENDER_TARGET, width, height, UPSTREAM_FOVY_DEG).map_err(to_py)?,
+        (None, Hand::Allegro) => Camera::look_at("render", SAPIEN_CAMERA_POS, SAPIEN_CAMERA_TARGET, width, height, SAPIEN_FOVY_DEG).map_err(to_py)?,
+        (Some(c), _) => {
             if let Ok(name) = c.extract::<String>() {
                 upstream_camera(&name).map_err(to_py)?.with_resolution(width, height)
             } else if let Ok(d) = c.cast::<PyDict>() {

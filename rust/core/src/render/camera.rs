@@ -1,5 +1,6 @@
 //! Pinhole cameras in MuJoCo's convention (the camera looks along its local -z axis, +y is up,
-//! +x is right; image rows grow downwards) and the three upstream depth cameras.
+//! +x is right; image rows grow downwards), the three upstream depth cameras ([MJ]) and the
+//! camera of the SAPIEN scene ([`sapien_cameras`]).
 
 use crate::error::{Result, VividexError};
 use rapier3d::na::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
@@ -52,7 +53,10 @@ impl Camera {
         let x = up_hint.cross(&z).normalize();
         let y = z.cross(&x);
         let m = rapier3d::na::Matrix3::from_columns(&[x, y, z]);
-        let rot = UnitQuaternion::from_matrix(&m);
+        // The columns are orthonormal: take the rotation as it is. (`UnitQuaternion::from_matrix`
+        // iterates from the identity and stays there for a half turn about z, e.g. a camera on
+        // the +y side looking straight toward -y: that camera saw nothing.)
+        let rot = UnitQuaternion::from_rotation_matrix(&rapier3d::na::Rotation3::from_matrix_unchecked(m));
         let cam = Camera { name: name.to_string(), pose: Isometry3::from_parts(Translation3::from(e.coords), rot), width, height, fovy_deg };
         cam.validate()?;
         Ok(cam)
@@ -102,12 +106,38 @@ pub fn upstream_cameras() -> Vec<Camera> {
     ]
 }
 
-/// The upstream camera called `name` (`front`, `left`, `right`).
+/// The named camera: an upstream one ([MJ]: `front`, `left`, `right`) or the SAPIEN scene's
+/// (`sapien_front`).
 pub fn upstream_camera(name: &str) -> Result<Camera> {
     upstream_cameras()
         .into_iter()
+        .chain(sapien_cameras())
         .find(|c| c.name == name)
-        .ok_or_else(|| VividexError::unknown("camera", name, &["front", "left", "right"]))
+        .ok_or_else(|| VividexError::unknown("camera", name, &["front", "left", "right", "sapien_front"]))
+}
+
+/// Image size of the SAPIEN version's camera (width, height). [SP] spec section 5: 640 x 360.
+pub const SAPIEN_RESOLUTION: (usize, usize) = (640, 360);
+/// Vertical field of view of the SAPIEN version's camera (degrees). [SP] spec section 5: 42.5.
+pub const SAPIEN_FOVY_DEG: f64 = 42.5;
+/// Position and look-at target of the SAPIEN scene's camera (m). Ours: the spec gives [SP]'s
+/// camera size, field of view and crop box but not its pose. 35 cm beyond the table's x = 0 edge,
+/// 0.8 m up, looking down at (0.4, 0.15, 0.1) over the workspace. In image coordinates (fractions
+/// of the half width / height from the centre): the [SP] object starts U(0.3, 0.4)^2 and the pour
+/// mug (0.40, 0.35) within (-0.41..-0.18, -0.41..-0.21), the banana (0.55, 0.20) at (-0.10,
+/// 0.07), the big mug's rim at (-0.05, -0.06), lifts 0.35 m up at most 0.58 high; the UR5 base
+/// (0.765, -0.09) at the far end of the table, out of view.
+pub const SAPIEN_CAMERA_POS: [f64; 3] = [-0.35, 0.3, 0.8];
+pub const SAPIEN_CAMERA_TARGET: [f64; 3] = [0.4, 0.15, 0.1];
+/// Crop box of the SAPIEN version's point clouds (min, max corners, m). [SP] spec section 5: x
+/// (0, 1.125), y (-0.5, 0.5), z (0.005, 1.0).
+pub const SAPIEN_CROP_BOX: ([f64; 3], [f64; 3]) = ([0.0, -0.5, 0.005], [1.125, 0.5, 1.0]);
+
+/// The SAPIEN scene's depth camera ([SP]: one camera, 640 x 360, fovy 42.5 deg; pose ours,
+/// [`SAPIEN_CAMERA_POS`]), named `sapien_front`.
+pub fn sapien_cameras() -> Vec<Camera> {
+    let (w, h) = SAPIEN_RESOLUTION;
+    vec![Camera::look_at("sapien_front", SAPIEN_CAMERA_POS, SAPIEN_CAMERA_TARGET, w, h, SAPIEN_FOVY_DEG).unwrap()]
 }
 
 #[cfg(test)]
@@ -143,6 +173,33 @@ mod tests {
         let f = c.pose.rotation * -Vector3::z();
         let d = (Vector3::new(0.0, 0.0, 0.1) - Vector3::new(0.5, -0.5, 0.6)).normalize();
         assert!((f - d).norm() < 1e-9);
+    }
+
+    #[test]
+    fn look_at_toward_minus_y_is_a_half_turn_not_the_identity() {
+        // Regression: `UnitQuaternion::from_matrix` returned the identity for this camera.
+        let c = Camera::look_at("x", [0.35, 1.0, 0.6], [0.35, 0.25, 0.05], 64, 36, 42.5).unwrap();
+        let f = c.pose.rotation * -Vector3::z();
+        let d = (Vector3::new(0.0, -0.75, -0.55)).normalize();
+        assert!((f - d).norm() < 1e-9, "{f}");
+        assert!((c.pose.rotation * Vector3::y()).z > 0.5);
+    }
+
+    #[test]
+    fn sapien_camera_sees_the_workspace() {
+        let c = &sapien_cameras()[0];
+        assert_eq!((c.width, c.height), SAPIEN_RESOLUTION);
+        let f = c.pose.rotation * -Vector3::z();
+        let eye = c.pose.translation.vector;
+        // The SAPIEN tasks' start positions, the big mug's rim and 35 cm lifts project inside the
+        // image, 10 % of its size from the edges.
+        for p in [[0.3, 0.3, 0.0], [0.4, 0.45, 0.0], [0.40, 0.45, 0.04], [0.55, 0.20, 0.02], [0.33, 0.20, 0.14], [0.45, 0.3, 0.35], [0.4, 0.2, 0.35]] {
+            let local = c.pose.inverse() * Point3::from(p);
+            assert!(local.z < 0.0, "{p:?} behind the camera");
+            let (u, v) = (c.focal_px() * local.x / -local.z, c.focal_px() * local.y / -local.z);
+            assert!(u.abs() < 0.4 * c.width as f64 && v.abs() < 0.4 * c.height as f64, "{p:?} at ({u}, {v}) px");
+        }
+        assert!(f.z < -0.5 && eye.z > 0.5);
     }
 
     #[test]

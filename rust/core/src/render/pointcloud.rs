@@ -17,11 +17,12 @@
 //! Determinism: the observer's generator is seeded with the episode seed (mixed with a constant
 //! so that it is independent of the task's augmentation stream) and drawn in a fixed order.
 
-use super::camera::{upstream_cameras, Camera};
+use super::camera::{sapien_cameras, upstream_cameras, Camera, SAPIEN_CROP_BOX};
 use super::geometry::{HandGeometry, Label, SceneGeometry};
 use super::raster::{Frame, Rasterizer, NO_TRIANGLE};
 use crate::error::{Result, VividexError};
-use crate::model::adroit::JPOS_BODIES;
+use crate::model::{adroit, ur5_allegro};
+use crate::model::robot::Robot;
 use crate::sim::Scene;
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
@@ -64,9 +65,10 @@ pub enum FrameFeatures {
     World,
     /// `[p, p - goal]` (6).
     Target,
-    /// `[p, R_k^T (p - t_k)]` for the palm and the five fingertip frames (`*distal_point`) (21).
+    /// `[p, R_k^T (p - t_k)]` for the palm and the fingertip frames: Adroit the five
+    /// `*distal_point` bodies (21), Allegro the four `link_*_tip` bodies (18).
     Hand,
-    /// `[p, p - goal, R_k^T (p - t_k) x 6]` (24).
+    /// `[p, p - goal, R_k^T (p - t_k) per hand frame]` (Adroit 24, Allegro 21).
     All,
 }
 
@@ -81,13 +83,13 @@ impl FrameFeatures {
         }
     }
 
-    /// Channels per point.
-    pub fn channels(self) -> usize {
+    /// Channels per point with `hand_frames` hand frames (Adroit 6: palm + 5 tips; Allegro 5).
+    pub fn channels(self, hand_frames: usize) -> usize {
         match self {
             Self::World => 3,
             Self::Target => 6,
-            Self::Hand => 21,
-            Self::All => 24,
+            Self::Hand => 3 + 3 * hand_frames,
+            Self::All => 6 + 3 * hand_frames,
         }
     }
 }
@@ -143,6 +145,13 @@ impl Default for PointCloudConfig {
 }
 
 impl PointCloudConfig {
+    /// The SAPIEN scene's defaults (UR5 + Allegro): its one camera ([`sapien_cameras`]: [SP]
+    /// 640 x 360, fovy 42.5 deg, pose ours) and [SP]'s crop box x (0, 1.125), y (-0.5, 0.5),
+    /// z (0.005, 1.0) (spec section 5); the rest as [`Default`].
+    pub fn sapien() -> Self {
+        Self { cameras: sapien_cameras(), crop_z_min: SAPIEN_CROP_BOX.0[2], crop_box: Some(SAPIEN_CROP_BOX), ..Self::default() }
+    }
+
     pub fn validate(&self) -> Result<()> {
         if self.cameras.is_empty() {
             return Err(VividexError::Value("point cloud needs at least one camera".into()));
@@ -181,7 +190,7 @@ pub enum PointSource {
 pub struct PointCloudObserver {
     pub config: PointCloudConfig,
     pub geometry: Arc<SceneGeometry>,
-    frame_bodies: [usize; 6],
+    frame_bodies: Vec<usize>,
     /// One rasteriser, frame and list of unprojected points per camera (the cameras may render
     /// in parallel, `parallel_cameras`; inside a vector env's pool the work stays on its threads).
     rasters: Vec<Rasterizer>,
@@ -204,10 +213,7 @@ impl PointCloudObserver {
 
     pub fn with_geometry(config: PointCloudConfig, geometry: Arc<SceneGeometry>, scene: &Scene, seed: u64) -> Result<Self> {
         config.validate()?;
-        let mut frame_bodies = [0; 6];
-        for (k, n) in JPOS_BODIES.iter().enumerate() {
-            frame_bodies[k] = scene.robot.body_index(n).ok_or_else(|| VividexError::Value(format!("robot has no body '{n}' (hand frame)")))?;
-        }
+        let frame_bodies = hand_frame_bodies(&scene.robot)?;
         let frames = config.cameras.iter().map(|_| Frame::default()).collect();
         let rasters = config.cameras.iter().map(|_| Rasterizer::default()).collect();
         let camera_points = config.cameras.iter().map(|_| (vec![], vec![])).collect();
@@ -231,9 +237,14 @@ impl PointCloudObserver {
         self.rng = ChaCha8Rng::seed_from_u64(seed ^ SEED_SALT);
     }
 
+    /// Channels per point ([`FrameFeatures::channels`] with this robot's hand frames).
+    pub fn channels(&self) -> usize {
+        self.config.features.channels(self.frame_bodies.len())
+    }
+
     /// Floats per observation: `num_points * channels`.
     pub fn observation_len(&self) -> usize {
-        self.config.num_points * self.config.features.channels()
+        self.config.num_points * self.channels()
     }
 
     /// Number of real (not padded) points in the last observation.
@@ -396,10 +407,24 @@ impl PointCloudObserver {
     }
 }
 
+/// The hand frames of `robot`'s point-cloud features: the bodies of `robot_jpos`, palm first
+/// (Adroit: palm + 5 `*distal_point`; UR5 + Allegro: palm + 4 `link_*_tip`).
+pub fn hand_frame_bodies(robot: &Robot) -> Result<Vec<usize>> {
+    let find = |names: &[&str]| names.iter().map(|n| robot.body_index(n)).collect::<Option<Vec<usize>>>();
+    find(&adroit::JPOS_BODIES).or_else(|| find(&ur5_allegro::JPOS_BODIES)).ok_or_else(|| {
+        VividexError::Value(format!(
+            "robot {} has neither the Adroit hand frames ({}) nor the Allegro ones ({})",
+            robot.name,
+            adroit::JPOS_BODIES.join(", "),
+            ur5_allegro::JPOS_BODIES.join(", ")
+        ))
+    })
+}
+
 /// Per-point channels for `pts` (world frame). `to_hand_frames` are the world-to-frame transforms
-/// of the palm and the five fingertip frames.
+/// of the palm and the fingertip frames ([`hand_frame_bodies`]).
 pub fn features(pts: &[Point3<f32>], kind: FrameFeatures, goal: &Vector3<f32>, to_hand_frames: &[Isometry3<f32>]) -> Vec<f32> {
-    let c = kind.channels();
+    let c = kind.channels(to_hand_frames.len());
     let mut out = Vec::with_capacity(pts.len() * c);
     for p in pts {
         out.extend_from_slice(&[p.x, p.y, p.z]);
