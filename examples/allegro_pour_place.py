@@ -3,6 +3,7 @@ the reference (``grasp_check.follow_reference_allegro``) on a few episodes, and 
 docs/allegro.md ("Pour and place inside").
 
     python examples/allegro_pour_place.py --data ../shared/vividex-data
+    python examples/allegro_pour_place.py --data ../shared/vividex-data --place-grid   # + 13 settings x 6
 """
 
 from __future__ import annotations
@@ -19,6 +20,12 @@ from vividex_envs.grasp_check import follow_reference_allegro
 EPISODES = [(0, 0), (1, 1), (1, 2), (2, 3), (2, 4), (2, 5)]
 #: The big mug's offset from the banana's start (TaskParams::place_inside_sapien, [MJ] layout).
 MUG_FROM_BANANA = np.array([-0.2208, 0.0])
+
+
+#: (slow, thumb, squeeze) settings of ``--place-grid``.
+PLACE_GRID = [(2.0, t, q) for t in [(0.4, 0.4, 0.6, 0.6), (0.5, 0.5, 0.6, 0.6), (0.3, 0.5, 0.7, 0.7)]
+              for q in (0.0, 0.1, 0.2) if (t, q) != ((0.4, 0.4, 0.6, 0.6), 0.0)]
+PLACE_GRID += [(s, t, q) for s in (3.0, 4.0) for t, q in [((0.4, 0.4, 0.6, 0.6), 0.0), ((0.3, 0.5, 0.7, 0.7), 0.2)]]
 
 
 def follow(env_id, data, stage, seed, **kw):
@@ -56,6 +63,8 @@ def lookahead_replay(env_id, data, k=4):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default="../shared/vividex-data")
+    ap.add_argument("--place-grid", action="store_true",
+                    help="also the place controller over thumb / finger squeeze / speed settings, 6 episodes each")
     args = ap.parse_args()
     for env_id in ("ViViDex-Pour-v0", "ViViDex-PlaceInside-v0"):
         lift, succ = lookahead_replay(env_id, args.data)
@@ -72,8 +81,11 @@ def main() -> None:
                   f"in tank {round(12 * r.success[-1]):2d} / 12")
     print("place inside (ViViDex-PlaceInside-v0, hand='allegro'): lift, closest approach to the mug's axis "
           "above its rim, volume fraction in the mug at the end")
-    settings = (("reference grasp", dict(slow=2.0)),
-                ("thumb +0.4/0.4/0.6/0.6 rad", dict(slow=2.0, thumb=(0.4, 0.4, 0.6, 0.6))))
+    settings = [("reference grasp", dict(slow=2.0)),
+                ("thumb +0.4/0.4/0.6/0.6 rad", dict(slow=2.0, thumb=(0.4, 0.4, 0.6, 0.6)))]
+    if args.place_grid:
+        settings += [(f"slow {s} thumb {t} squeeze {q}", dict(slow=s, thumb=t, squeeze=q))
+                     for s, t, q in PLACE_GRID]
     for name, kw in settings:
         for stage, seed in EPISODES:
             env, r = follow("ViViDex-PlaceInside-v0", args.data, stage, seed, **kw)

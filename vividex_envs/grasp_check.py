@@ -272,7 +272,7 @@ class ReferenceFollowResult:
 
 
 def follow_reference_allegro(env, lookahead: int = 4, slow: float = 2.0, rise: float = 0.001,
-                             close_steps: int = 10, thumb=(0.0, 0.0, 0.0, 0.0),
+                             close_steps: int = 10, thumb=(0.0, 0.0, 0.0, 0.0), squeeze: float = 0.0,
                              extra_steps: int = 10) -> ReferenceFollowResult:
     """Scripted controller that follows an Allegro episode's augmented reference (docs/allegro.md).
 
@@ -280,7 +280,8 @@ def follow_reference_allegro(env, lookahead: int = 4, slow: float = 2.0, rise: f
     ``hand_init="reference"``, ``mode="test"``, just reset. The palm follows the reference's arm
     joints (the task's per-reset IK) with the fingers open up to the *grasp frame*, the first
     frame where the reference object rose ``rise`` m; there the fingers close to the reference
-    grasp (+ ``thumb`` rad on the thumb joints 12..15) in ``close_steps`` steps, then the rest of
+    grasp (+ ``thumb`` rad on the thumb joints 12..15, + ``squeeze`` rad on
+    :data:`ALLEGRO_SQUEEZE_JOINTS`) in ``close_steps`` steps, then the rest of
     the reference plays ``slow`` times slower (linear interpolation between frames; the
     reference's own rate asks the arm for up to 3.5 rad/s in the pour's tilt, beyond the joint
     mode's pi rad/s). The arm targets the schedule ``lookahead`` steps ahead: the drives lag by
@@ -297,6 +298,8 @@ def follow_reference_allegro(env, lookahead: int = 4, slow: float = 2.0, rise: f
     grasp = int(np.argmax(obj_z > obj_z[0] + rise)) or len(frames) - 1
     th = np.zeros(16)
     th[12:] = thumb
+    for j, sign in ALLEGRO_SQUEEZE_JOINTS.items():
+        th[j - 6] += sign * squeeze
     open_hand = np.clip(0.0, lo[6:], hi[6:])
     sched = [(float(t), open_hand) for t in range(grasp + 1)]
     for k in range(close_steps):
