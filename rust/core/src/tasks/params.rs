@@ -115,8 +115,8 @@ pub mod sapien {
     /// Place inside: the banana's start (x, y) at stage 0 (m). Ours: the [MJ] layout (below:
     /// big mug 22 cm toward -x of the banana) where the per-reset IK reaches every frame of the
     /// reference. Measured (palm FK of the IK'd episode vs the reference palm, stages 0 and 1):
-    /// start (0.35, 0.35) 17 cm off, (0.45, 0.30) 8.3 cm, (0.50, 0.25) 5.7 cm, (0.55, 0.30)
-    /// 6.1 cm, (0.55, 0.25) and (0.55, 0.20) < 1e-4 m: the IK, warm-started frame to frame,
+    /// start (0.35, 0.35) 17.5-17.6 cm off, (0.45, 0.30) 8.3-8.6 cm, (0.50, 0.25) 5.7-5.9 cm,
+    /// (0.55, 0.30) 6.1-6.3 cm, (0.55, 0.25) and (0.55, 0.20) < 1e-4 m: the IK, warm-started frame to frame,
     /// runs the UR5 elbow into its +2 pi limit in the tail (where the hand turns -90 deg about x
     /// around the banana over the mug). (0.55, 0.20) puts the mug at (0.33, 0.20), 0.44 m
     /// from the base, its outer edge 24 cm inside the table's x = 0 edge.
