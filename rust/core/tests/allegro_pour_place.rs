@@ -207,7 +207,7 @@ fn errors_name_the_offending_value() {
     let e = build_assets(&s).err().unwrap();
     assert!(matches!(e, VividexError::UnknownName { .. }) && e.to_string().contains("no_such_sequence"), "{e}");
     let mut s = spec(dir, "pour", 0);
-    s.task_options = TaskOptions { particle_count: None, particle_radius: Some(0.5) };
+    s.task_options = TaskOptions { particle_count: None, particle_radius: Some(0.5), ..Default::default() };
     let e = build_assets(&s).err().unwrap().to_string();
     assert!(e.contains("particle_radius") && e.contains("0.5"), "{e}");
 }
