@@ -48,6 +48,7 @@ def export_policy(src: str | os.PathLike, dest: str | os.PathLike, extra: dict[s
         "seed": side.get("seed"),
         "num_timesteps": side.get("num_timesteps"),
         "stage": side.get("stage"),
+        **({"init_from": side["init_from"]} if side.get("init_from") else {}),
         **(extra or {}),
     }
     sidecar_path(dest).write_text(json.dumps(meta, indent=2, default=str) + "\n")

@@ -695,6 +695,8 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
     config_path.write_text(json.dumps(config, indent=2, default=str) + "\n")
 
     meta = {"format": "vividex-policy/1", "env_id": env_id, "env_kwargs": env_kw, "preset": p.name, "seed": seed, "data_dir": data_s}
+    if config.get("init_from"):
+        meta["init_from"] = config["init_from"]  # a fine-tune: its steps come on top of these
     state = _RunState(out, stage, meta)
     best_json = out / "best.json"
     if resuming and best_json.is_file():
