@@ -152,6 +152,7 @@ class PourEnv(_ContainerTaskEnv):
         hand: str = "adroit",
         particle_count: int | None = None,
         particle_radius: float | None = None,
+        tail_ease_steps: int = 0,
     ) -> None:
         opts = {k: v for k, v in (("particle_count", particle_count), ("particle_radius", particle_radius))
                 if v is not None}
@@ -160,7 +161,7 @@ class PourEnv(_ContainerTaskEnv):
             action_mode=action_mode, residual_scale=residual_scale, residual_finger_scale=residual_finger_scale,
             grasp_squeeze=grasp_squeeze, reward=reward, sim=sim, render_mode=render_mode, hand_init=hand_init,
             obs_mode=obs_mode, point_cloud=point_cloud, render_camera=render_camera, render_size=render_size,
-            hand=hand,
+            hand=hand, tail_ease_steps=tail_ease_steps,
         )
 
 

@@ -48,6 +48,8 @@ class Preset:
     sim: dict[str, Any] | None = None
     #: Reward overrides (None = upstream reward, see RelocateEnv's docstring).
     reward: dict[str, Any] | None = None
+    #: Frames over which the reference tail slows to rest at the goal (env `tail_ease_steps`; 0 = upstream).
+    tail_ease_steps: int = 0
     #: Parallel training envs (all stepped together in Rust) and the rayon threads stepping them
     #: (0 = one per core).
     n_envs: int = 32
@@ -117,6 +119,8 @@ class Preset:
             "hand_init": self.hand_init,
             "sim": None if self.sim is None else dict(self.sim),
             "reward": None if self.reward is None else dict(self.reward),
+            # Only when set, so that configs of runs before this option stay valid as they are.
+            **({"tail_ease_steps": self.tail_ease_steps} if self.tail_ease_steps else {}),
         }
 
     @property
@@ -222,6 +226,10 @@ FAST = Preset(
     # Eq. 3; upstream's code gates it to 1 cm): run D, the first run that lifts and carries.
     hand_init="reference",
     reward={"gate_hand_term": False},
+    # Ours (docs/results.md, session 4): the reference tail slows to rest at the goal over 8 frames
+    # instead of stopping dead at 0.8 m/s. Run D's policy came within 3 cm of the goal in 64 % of
+    # the episodes and stayed there in 8 %; fine-tuned on the eased tail, 0.43 (SR3 over 100 episodes).
+    tail_ease_steps=8,
     # 16 envs fit 2 cores well (the Rust batch steps them on 2 rayon threads; more envs just lengthen
     # each vec step).
     n_envs=16,
