@@ -64,6 +64,10 @@ def test_init_from_fine_tunes_a_policy_in_its_env_with_overrides(tmp_path):
     # The normaliser is the source's (seed 11 would have measured other statistics), then left alone.
     np.testing.assert_array_equal(norm(ft / "last.zip").mean.numpy(), norm(src / "last.zip").mean.numpy())
     assert json.loads((ft / "last.json").read_text())["env_kwargs"]["tail_ease_steps"] == 4
+    from vividex_envs.rl.export import export_policy
+
+    exported = export_policy(ft / "last.zip", tmp_path / "policies" / "ft.zip")
+    assert json.loads(exported.with_suffix(".json").read_text())["init_from"] == config["init_from"]
     from vividex_envs.rl.evaluate import evaluate
 
     # `vividex evaluate --override`: the stored kwargs with one changed.
