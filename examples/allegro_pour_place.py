@@ -35,9 +35,10 @@ def follow(env_id, data, stage, seed, **kw):
     return env, follow_reference_allegro(env, **kw)
 
 
-def lookahead_replay(env_id, data, k=4):
+def lookahead_replay(env_id, data, k=0):
     """The relocate check's replay (tests/test_allegro_env.py::replay): ``relative`` actions, the arm
-    targets the reference k steps ahead, fingers open until 3 steps after the pre-grasp."""
+    targets the reference k steps ahead (0: the reference; its drives have velocity targets),
+    fingers open until 3 steps after the pre-grasp."""
     from vividex_envs import _vividex
 
     env = gym.make(env_id, hand="allegro", data_dir=data, mode="test", stage=0, action_mode="relative",
@@ -68,7 +69,7 @@ def main() -> None:
     args = ap.parse_args()
     for env_id in ("ViViDex-Pour-v0", "ViViDex-PlaceInside-v0"):
         lift, succ = lookahead_replay(env_id, args.data)
-        print(f"{env_id}: 4-step look-ahead replay (relative actions), stage 0: lift {100 * lift:.1f} cm, "
+        print(f"{env_id}: open-hand replay (relative actions), stage 0: lift {100 * lift:.1f} cm, "
               f"success {succ:.3f}")
     print("pour (ViViDex-Pour-v0, hand='allegro'): lift, max tilt of the mug's axis, particles in the tank "
           "at the end")

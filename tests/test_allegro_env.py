@@ -1,7 +1,7 @@
 """``ViViDex-Relocate-v0(hand="allegro")``: the UR5 + Allegro in the SAPIEN scene ([SP]), on the real data.
 
 Spaces and gymnasium's checker, determinism, the reference replay (what the zero-residual replay
-does, and the 4-step look-ahead replay that lifts), the two rewards, the vector env, a tiny PPO
+does, and the open-hand replay that lifts), the two rewards, the vector env, a tiny PPO
 run through ``train()``, and the errors. Then ``ViViDex-Pour-v0`` / ``ViViDex-PlaceInside-v0``
 with ``hand="allegro"`` (issue 9): spaces, checker, determinism, the scripted controller that
 follows the reference (``grasp_check.follow_reference_allegro``: the mug poured into the tank,
@@ -64,10 +64,11 @@ def replay(data_dir, obj, lookahead=None):
     """Relative actions around the reference (bounds 1 rad / the full finger half range).
 
     ``lookahead=None``: zero actions, i.e. the reference itself. ``lookahead=k``: the arm targets
-    the reference k steps ahead (the arm drives, 2e5 Nm/rad against 4e4 Nms/rad damping towards
-    zero velocity, lag by damping / stiffness = 0.2 s = 4 control steps), the fingers stay open
-    until 3 steps after the pre-grasp, then follow the reference grasp (as
-    grasp_check.scripted_grasp_allegro: the retargeted fingers interpenetrate the object).
+    the reference k steps ahead (0: the reference itself; the arm drives get the reference's
+    joint velocities as velocity targets, so they follow without the damping / stiffness = 0.2 s
+    lag they had without), the fingers stay open until 3 steps after the pre-grasp, then follow
+    the reference grasp (as grasp_check.scripted_grasp_allegro: the retargeted fingers
+    interpenetrate the object).
     """
     env = allegro(data_dir, object=obj, mode="test", stage=0, action_mode="relative", residual_scale=1.0,
                   residual_finger_scale=1.0, hand_init="reference").unwrapped
@@ -90,9 +91,10 @@ def replay(data_dir, obj, lookahead=None):
 
 
 @pytest.mark.parametrize("obj", ["mustard_bottle", "tomato_soup_can"])
-def test_lookahead_replay_lifts_to_the_goal(data_dir, obj):
-    m, infos, p = replay(data_dir, obj, lookahead=4)
-    # Measured: lift 10.7 / 11.1 cm, final goal distance 1.4 / 2.7 cm, E_o 0.9 / 1.9 cm.
+def test_open_hand_replay_lifts_to_the_goal(data_dir, obj):
+    m, infos, p = replay(data_dir, obj, lookahead=0)
+    # Measured: lift 10.8 / 12.3 cm, E_o 0.7 / 1.4 cm (with the 0.2 s drive lag of the drives
+    # without velocity targets, this needed a 4-step look-ahead and gave 0.9 / 1.9 cm).
     assert m["max_lift"] > 0.08, m
     assert m["SR10"] == 1.0 and m["E_o"] < 0.03, m
     assert infos[-1]["fingertip_contact"][:4].all()  # thumb, index, middle, ring
@@ -101,14 +103,14 @@ def test_lookahead_replay_lifts_to_the_goal(data_dir, obj):
 
 @pytest.mark.parametrize("obj", ["mustard_bottle", "tomato_soup_can"])
 def test_zero_residual_replay_follows_the_reference_but_pushes_the_object(data_dir, obj):
-    """The reference replayed as it is does not lift: the lagging palm comes in behind the
-    reference and the retargeted (interpenetrating) fingers push the object away (measured: the
-    mustard 12 cm, the can 61 cm, off the table)."""
+    """The reference replayed as it is does not lift: the retargeted fingers interpenetrate the
+    object, so closing them with the palm pushes it away (measured: the mustard 4.8 cm, the can
+    11.5 cm, both out of the hand at the end)."""
     m, infos, _ = replay(data_dir, obj, lookahead=None)
-    assert m["E_h"] < 0.03, m  # the fingertips follow the reference: 2.1 / 1.6 cm on average
-    assert m["max_lift"] < 0.02 and m["SR10"] == 0.0, m
+    assert m["E_h"] < 0.015, m  # the fingertips follow the reference: 0.9 / 0.4 cm on average
+    assert m["max_lift"] < 0.03 and m["SR10"] == 0.0, m  # lift 2.4 / 0.0 cm
     moved = np.linalg.norm(infos[-1]["object_pos"][:2] - infos[0]["object_pos"][:2])
-    assert moved > 0.05 and not infos[-1]["fingertip_contact"].any()
+    assert moved > 0.03 and not infos[-1]["fingertip_contact"].any()
 
 
 def test_rewards_finite_and_sapien_penalties_negative(data_dir):
@@ -275,11 +277,14 @@ def follow(env_id, data_dir, seed=0, stage=0, **kw):
     return env, follow_reference_allegro(env, **kw)
 
 
-@pytest.mark.parametrize("stage,seed", [(0, 0), (2, 3)])
-def test_scripted_controller_pours_the_particles_into_the_tank(data_dir, stage, seed):
-    """Measured (stage 0 seed 0 / stage 2 seed 3): lift 13.3 / 13.1 cm, tilt of the mug's axis
-    111 / 120 deg, all 12 particles in the tank at the end (docs/allegro.md: 5 episodes)."""
-    env, r = follow(POUR, data_dir, seed=seed, stage=stage, slow=2.0)
+@pytest.mark.parametrize("stage,seed,slow", [(0, 0, 1.0), (1, 2, 1.0), (0, 0, 2.0)])
+def test_scripted_controller_pours_the_particles_into_the_tank(data_dir, stage, seed, slow):
+    """Measured (stage 0 seed 0 / stage 1 seed 2 at the reference's rate, stage 0 seed 0 at half
+    of it): lift 14.9 / 13.6 / 13.5 cm, tilt of the mug's axis 120 / 123 / 122 deg, all 12
+    particles in the tank at the end (docs/allegro.md: 5 episodes at each rate). The arm drives'
+    velocity targets let the arm follow the reference's own rate; without them the mug slipped
+    out when the tilt started."""
+    env, r = follow(POUR, data_dir, seed=seed, stage=stage, slow=slow)
     tilt = r.axis_angle_to_vertical([0, 0, 1])
     assert r.max_lift > 0.10, r.max_lift
     assert tilt.max() > 100.0, tilt.max()
@@ -287,29 +292,34 @@ def test_scripted_controller_pours_the_particles_into_the_tank(data_dir, stage, 
     assert r.tips[np.argmax(tilt)] >= 3  # still held while tilted
 
 
-def test_reference_rate_is_too_fast_for_the_arm_in_the_pour(data_dir):
-    """At the reference's own rate (slow=1) the tilt asks up to 3.5 rad/s of the arm, beyond the
-    joint mode's pi rad/s, and the arm drives lag: the mug slips out when the tilt starts
-    (measured: lift 5.8 cm, tilt 35 deg, no particle in the tank)."""
-    _, r = follow(POUR, data_dir, slow=1.0)
-    assert r.success[-1] == 0.0 and r.max_lift < 0.08
-    assert r.axis_angle_to_vertical([0, 0, 1]).max() < 60.0
+@pytest.mark.parametrize("velocity_targets,lo,hi", [(True, 0.0, 0.035), (False, 0.06, 1.0)])
+def test_arm_drive_velocity_targets_remove_the_lag(data_dir, velocity_targets, lo, hi):
+    """The reference replayed (zero relative actions) through the pre-grasp: with velocity targets
+    on the arm drives (the SAPIEN default) the fingertips end the pre-grasp 2.4 cm from the
+    reference; with the drives damping towards zero velocity the palm lags 0.2 s behind and they
+    end 7.4 cm from it (measured, mustard bottle, stage 0)."""
+    env = allegro(data_dir, mode="train", stage=0, action_mode="relative", hand_init="reference",
+                  sim={"drive_velocity_targets": velocity_targets})
+    env.reset(seed=0)
+    for _ in range(15):
+        info = env.step(np.zeros(22))[4]
+    assert lo < info["pregrasp_error"] < hi, info["pregrasp_error"]
 
 
 def test_scripted_controller_carries_the_banana_over_the_mug(data_dir):
-    """With the thumb closed 0.4 / 0.4 / 0.6 / 0.6 rad past the reference grasp (the retargeted
-    thumb stays 4.5 cm off the banana) and the reference at half speed: the banana rises 32.5 cm,
-    passes 2.0 cm from the mug's axis above its rim, slips out in the -90 deg turn and ends with
-    21.9 % of its volume in the mug. The grasp is marginal: 1 of 6 seeds (stages 0-2) gets over
-    the mug, neighbouring settings drop it earlier (docs/allegro.md)."""
-    env, r = follow(PLACE, data_dir, slow=2.0, thumb=(0.4, 0.4, 0.6, 0.6))
+    """With the thumb closed 0.4 / 0.4 / 0.6 / 0.6 rad and the fingers squeezed 0.1 rad past the
+    reference grasp (the retargeted thumb stays 4.5 cm off the banana) and the reference at half
+    speed, stage 2 seed 5: the banana rises 28.7 cm, passes 6.2 cm from the mug's axis above its
+    rim and ends with 90.5 % of its volume in the mug. The grasp is marginal: 1 of 6 seeds
+    (stages 0-2) gets into the mug, neighbouring settings drop it earlier (docs/allegro.md)."""
+    env, r = follow(PLACE, data_dir, stage=2, seed=5, slow=2.0, thumb=(0.4, 0.4, 0.6, 0.6), squeeze=0.1)
     # TaskParams::place_inside_sapien: the big mug stands 22.08 cm toward -x of the banana's start.
     mug = np.asarray(env.episode_reference()["object_pos"][0][:2]) + np.array([-0.2208, 0.0])
     assert r.max_lift > 0.20, r.max_lift
     high = r.object_pos[:, 2] > 0.15  # above the mug's rim (0.144 m)
     d = np.linalg.norm(r.object_pos[high, :2] - mug, axis=1)
     assert d.min() < 0.081, d.min()  # inside the mug's radius, above it
-    assert r.success[-1] > 0.1, r.success[-1]
+    assert r.success[-1] > 0.5, r.success[-1]
 
 
 def test_container_task_errors_name_the_value(data_dir):

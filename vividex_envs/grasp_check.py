@@ -271,7 +271,7 @@ class ReferenceFollowResult:
         return np.degrees(np.arccos(np.clip((r @ (a / np.linalg.norm(a)))[:, 2], -1, 1)))
 
 
-def follow_reference_allegro(env, lookahead: int = 4, slow: float = 2.0, rise: float = 0.001,
+def follow_reference_allegro(env, lookahead: int = 0, slow: float = 2.0, rise: float = 0.001,
                              close_steps: int = 10, thumb=(0.0, 0.0, 0.0, 0.0), squeeze: float = 0.0,
                              extra_steps: int = 10) -> ReferenceFollowResult:
     """Scripted controller that follows an Allegro episode's augmented reference (docs/allegro.md).
@@ -284,8 +284,10 @@ def follow_reference_allegro(env, lookahead: int = 4, slow: float = 2.0, rise: f
     :data:`ALLEGRO_SQUEEZE_JOINTS`) in ``close_steps`` steps, then the rest of
     the reference plays ``slow`` times slower (linear interpolation between frames; the
     reference's own rate asks the arm for up to 3.5 rad/s in the pour's tilt, beyond the joint
-    mode's pi rad/s). The arm targets the schedule ``lookahead`` steps ahead: the drives lag by
-    damping / stiffness = 0.2 s = 4 control steps. It runs past the env's horizon (test mode
+    mode's pi rad/s). The arm targets the schedule ``lookahead`` steps ahead (0 is right for
+    the SAPIEN simulator settings, whose arm drives get velocity targets; with
+    ``sim={"drive_velocity_targets": False}`` they lag by damping / stiffness = 0.2 s = 4
+    control steps). It runs past the env's horizon (test mode
     does not stop there) until the schedule ends, plus ``extra_steps``.
     """
     ref = env.episode_reference()

@@ -80,3 +80,34 @@ fn builtin_objects_have_real_masses() {
         assert!((m - mass).abs() < 0.01 * mass, "{id}: mass {m}");
     }
 }
+
+/// Velocity targets (`Scene::set_ctrl_with_velocity`): a servo on a ramp target lags by
+/// damping / kp x speed without one (ARTx: 20 / 175 x 0.2 m/s = 2.3 cm) and follows the ramp
+/// with one (the drive becomes kp (target - q) + damping (v - qdot)).
+#[test]
+fn velocity_targets_remove_the_servo_lag_on_a_ramp() {
+    let Some(dir) = data_dir() else { return };
+    let robot = Arc::new(adroit::load_upstream(&dir).unwrap());
+    let config = SimConfig::default();
+    let dt = config.control_dt();
+    let speed = 0.2; // m/s on ARTx (joint 0)
+    let lag = |with_velocity: bool| {
+        let mut scene = Scene::new(robot.clone(), None, config.clone()).unwrap();
+        let q0 = scene.qpos();
+        let mut ctrl = scene.ctrl_for_qpos(&q0);
+        let mut vel = vec![0.0; ctrl.len()];
+        if with_velocity {
+            vel[0] = speed;
+        }
+        for _ in 0..20 {
+            ctrl[0] += speed * dt;
+            scene.set_ctrl_with_velocity(&ctrl, &vel).unwrap();
+            scene.step();
+        }
+        assert!(scene.is_finite());
+        ctrl[0] - scene.qpos()[0]
+    };
+    let (without, with) = (lag(false), lag(true));
+    assert!(without > 0.015, "lag without a velocity target {without} m");
+    assert!(with.abs() < 0.3 * without, "lag with a velocity target {with} m (without {without} m)");
+}

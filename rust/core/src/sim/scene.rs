@@ -66,6 +66,11 @@ pub struct SimConfig {
     pub table_center: [f64; 2],
     /// Half extents (x, y) of the table top (m).
     pub table_half_extents: [f64; 2],
+    /// Servo velocity targets: a task may give each servo the rate of change of its target
+    /// ([`Scene::set_ctrl_with_velocity`]), so that the damping acts on the velocity error, as a
+    /// PhysX drive with `set_drive_velocity_target` does (the SAPIEN version's arm, [SP]), instead
+    /// of braking a moving target towards zero velocity (a lag of damping / kp).
+    pub drive_velocity_targets: bool,
 }
 
 impl Default for SimConfig {
@@ -82,6 +87,7 @@ impl Default for SimConfig {
             coulomb_friction: true,
             table_center: [0.0, 0.0],
             table_half_extents: [0.45, 0.45],
+            drive_velocity_targets: false,
         }
     }
 }
@@ -99,6 +105,7 @@ impl SimConfig {
             contact_frequency: 100.0,
             table_center: [0.5625, 0.0],
             table_half_extents: [0.5625, 0.54],
+            drive_velocity_targets: true,
             ..Self::default()
         }
     }
@@ -128,6 +135,8 @@ struct PhysState {
     broad_phase: DefaultBroadPhase,
     narrow_phase: NarrowPhase,
     ctrl: Vec<f64>,
+    /// Velocity target of each servo (zero unless set by [`Scene::set_ctrl_with_velocity`]).
+    ctrl_velocity: Vec<f64>,
 }
 
 /// An opaque saved state; [`Scene::restore`] brings the scene back to it exactly.
@@ -171,6 +180,8 @@ pub struct Scene {
     actuator_dof: Vec<(usize, f64)>,
     /// Actuators with a force limit: (actuator index, limit / kp).
     force_limited: Vec<(usize, f64)>,
+    /// Per actuator: joint damping / kp (s), the rest-point shift per unit velocity target.
+    actuator_lead: Vec<f64>,
 }
 
 fn v(x: &Vector3<f64>) -> Vector {
@@ -411,6 +422,11 @@ impl Scene {
             .enumerate()
             .filter_map(|(i, a)| a.force_limit.filter(|_| a.kp > 0.0).map(|f| (i, f / a.kp)))
             .collect();
+        let actuator_lead: Vec<f64> = robot
+            .actuators
+            .iter()
+            .map(|a| if a.kp > 0.0 { robot.joints[a.joint].1.damping / a.kp } else { 0.0 })
+            .collect();
 
         // Object.
         let object = match object {
@@ -439,6 +455,7 @@ impl Scene {
         params.normalized_allowed_linear_error = config.allowed_linear_error as Real;
         params.friction_model = if config.coulomb_friction { FrictionModel::Coulomb } else { FrictionModel::Simplified };
         let ctrl = vec![0.0; robot.actuators.len()];
+        let ctrl_velocity = ctrl.clone();
         let mut scene = Scene {
             robot,
             config,
@@ -451,6 +468,7 @@ impl Scene {
                 broad_phase: DefaultBroadPhase::default(),
                 narrow_phase: NarrowPhase::new(),
                 ctrl,
+                ctrl_velocity,
             },
             pipeline: PhysicsPipeline::new(),
             ccd: CCDSolver::new(),
@@ -468,6 +486,7 @@ impl Scene {
             extras: vec![],
             actuator_dof,
             force_limited,
+            actuator_lead,
         };
         let zero = vec![0.0; scene.robot.dof()];
         scene.set_qpos(&zero)?;
@@ -661,23 +680,47 @@ impl Scene {
         &self.state.ctrl
     }
 
-    /// Sets the servo targets (one per actuator, clipped to the control ranges).
+    /// Sets the servo targets (one per actuator, clipped to the control ranges), with zero
+    /// velocity targets.
     pub fn set_ctrl(&mut self, ctrl: &[f64]) -> Result<()> {
+        let zero = vec![0.0; self.robot.actuators.len()];
+        self.set_ctrl_with_velocity(ctrl, &zero)
+    }
+
+    /// Sets the servo targets and their velocity targets (rad/s or m/s, one per actuator).
+    ///
+    /// A servo is the implicit spring `kp (rest - q)` plus the joint's damping `-c qdot`; a
+    /// velocity target `v` moves the rest point to `ctrl + (c / kp) v`, which adds the force
+    /// `c v`: the drive force becomes `kp (ctrl - q) + c (v - qdot)`.
+    pub fn set_ctrl_with_velocity(&mut self, ctrl: &[f64], velocity: &[f64]) -> Result<()> {
         check_len("ctrl", ctrl, self.robot.actuators.len())?;
         check_finite("ctrl", ctrl)?;
+        check_len("ctrl velocity", velocity, self.robot.actuators.len())?;
+        check_finite("ctrl velocity", velocity)?;
         let clipped: Vec<f64> = ctrl
             .iter()
             .zip(&self.robot.actuators)
             .map(|(c, a)| c.clamp(a.ctrlrange.0, a.ctrlrange.1))
             .collect();
-        let targets: Vec<(Dof, f64, f64)> =
-            self.actuator_dof.iter().zip(&clipped).map(|(&(j, kp), &c)| (self.dofs[j], kp, c)).collect();
+        let targets: Vec<(Dof, f64, f64)> = self
+            .actuator_dof
+            .iter()
+            .zip(&clipped)
+            .zip(velocity.iter().zip(&self.actuator_lead))
+            .map(|((&(j, kp), &c), (&vel, &lead))| (self.dofs[j], kp, c + lead * vel))
+            .collect();
         let mb = self.mb_mut();
-        for (d, kp, c) in targets {
-            mb.link_mut(d.link).unwrap().joint.set_spring(d.axis, kp as Real, c as Real);
+        for (d, kp, rest) in targets {
+            mb.link_mut(d.link).unwrap().joint.set_spring(d.axis, kp as Real, rest as Real);
         }
         self.state.ctrl = clipped;
+        self.state.ctrl_velocity = velocity.to_vec();
         Ok(())
+    }
+
+    /// The servos' velocity targets.
+    pub fn ctrl_velocity(&self) -> &[f64] {
+        &self.state.ctrl_velocity
     }
 
     /// Advances one control step (`substeps` physics steps) with the current targets.
@@ -700,7 +743,8 @@ impl Scene {
             .iter()
             .map(|&(a, reach)| {
                 let (j, kp) = self.actuator_dof[a];
-                let rest = q[j] + (self.state.ctrl[a] - q[j]).clamp(-reach, reach);
+                let wanted = self.state.ctrl[a] + self.actuator_lead[a] * self.state.ctrl_velocity[a];
+                let rest = q[j] + (wanted - q[j]).clamp(-reach, reach);
                 (self.dofs[j], kp, rest)
             })
             .collect();

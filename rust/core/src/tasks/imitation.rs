@@ -587,6 +587,36 @@ impl ImitationTask {
         })
     }
 
+    /// Velocity targets of the servos for the new targets `ctrl` (zero unless the simulator has
+    /// `drive_velocity_targets`; then the arm joints of an arm + hand robot get one, as upstream's
+    /// SAPIEN drives do, [SP]): in the twist and joint modes the targets' rate of change (the IK
+    /// joint velocities), in the relative mode the reference's rate of change (the policy's
+    /// offset stays a position correction, so exploration noise is not turned into velocity
+    /// kicks). Clipped to +-pi rad/s, the IK's clip.
+    fn ctrl_velocity_for(&self, ctrl: &[f64]) -> Vec<f64> {
+        let mut v = vec![0.0; ctrl.len()];
+        let ActionMode::Arm(mode) = self.config.action_mode else { return v };
+        if !self.config.sim.drive_velocity_targets {
+            return v;
+        }
+        let dt = self.config.sim.control_dt();
+        let (from, to) = match mode {
+            ArmActionMode::Relative { .. } => {
+                if self.state.t == 0 {
+                    return v;
+                }
+                (self.reference_ctrl(self.state.t - 1), self.reference_ctrl(self.state.t))
+            }
+            ArmActionMode::Twist | ArmActionMode::Joint => (self.scene.ctrl().to_vec(), ctrl.to_vec()),
+        };
+        for (i, a) in self.scene.robot.actuators.iter().enumerate() {
+            if a.joint < ur5_allegro::ARM_DOF {
+                v[i] = ((to[i] - from[i]) / dt).clamp(-ik::MAX_JOINT_SPEED, ik::MAX_JOINT_SPEED);
+            }
+        }
+        v
+    }
+
     /// Residual bound of actuator `i` (fraction of its half range): arm (root and wrist joints,
     /// names `AR*`/`WR*`) or finger.
     fn residual_bound(&self, i: usize) -> f64 {
@@ -619,7 +649,8 @@ impl ImitationTask {
     pub fn step(&mut self, action: &[f64]) -> Result<StepResult> {
         self.check_action(action)?;
         let ctrl = self.ctrl_for_action(action)?;
-        self.scene.set_ctrl(&ctrl)?;
+        let velocity = self.ctrl_velocity_for(&ctrl);
+        self.scene.set_ctrl_with_velocity(&ctrl, &velocity)?;
         self.scene.step();
         self.state.t += 1;
         let eval = self.evaluate();
