@@ -45,14 +45,19 @@ def test_spaces_layout_and_check_env(data_dir):
     check_env(env.unwrapped, skip_render_check=True)
 
 
+def seeded_rollout(env_id, data_dir, seed, steps):
+    """Observations of a stage 2 test episode (SAPIEN reward) under fixed random actions."""
+    env = gym.make(env_id, hand="allegro", data_dir=data_dir, stage=2, mode="test", reward={"variant": "sapien"})
+    obs = [env.reset(seed=seed)[0]]
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        obs.append(env.step(rng.uniform(-0.5, 0.5, 22).astype(np.float32))[0])
+    return np.stack(obs)
+
+
 def test_same_seed_same_episode(data_dir):
     def run(seed):
-        env = allegro(data_dir, stage=2, reward={"variant": "sapien"}, mode="test")
-        obs = [env.reset(seed=seed)[0]]
-        rng = np.random.default_rng(0)
-        for _ in range(20):
-            obs.append(env.step(rng.uniform(-0.5, 0.5, 22).astype(np.float32))[0])
-        return np.stack(obs)
+        return seeded_rollout(ENV_ID, data_dir, seed, 20)
 
     a, b = run(5), run(5)
     assert np.array_equal(a.view(np.uint32), b.view(np.uint32))
@@ -245,12 +250,7 @@ def test_container_tasks_spaces_and_check_env(data_dir, env_id, horizon, obj, so
 @pytest.mark.parametrize("env_id", [POUR, PLACE])
 def test_container_tasks_same_seed_same_episode(data_dir, env_id):
     def run(seed):
-        env = allegro_task(env_id, data_dir, stage=2, mode="test", reward={"variant": "sapien"})
-        obs = [env.reset(seed=seed)[0]]
-        rng = np.random.default_rng(0)
-        for _ in range(15):
-            obs.append(env.step(rng.uniform(-0.5, 0.5, 22).astype(np.float32))[0])
-        return np.stack(obs)
+        return seeded_rollout(env_id, data_dir, seed, 15)
 
     a, b = run(5), run(5)
     assert np.array_equal(a.view(np.uint32), b.view(np.uint32))

@@ -199,7 +199,6 @@ pub fn augment(reference: &Reference, root: Option<&RootFrame>, m: &Isometry3<f6
     let last_quat = *object_quat.last().unwrap();
     let delta = goal - last;
     let dist = delta.norm();
-    let n = (dist / tail.waypoint_spacing).floor() as usize;
     let push = |pos: Vector3<f64>, rot: UnitQuaternion<f64>, qpos: &mut Vec<Vec<f64>>, jpos: &mut Vec<Vec<Vector3<f64>>>, object_pos: &mut Vec<Vector3<f64>>, object_quat: &mut Vec<UnitQuaternion<f64>>| {
         // The hand follows the object rigidly: same rotation about the object, same translation.
         let rel = rot * last_quat.inverse();
@@ -222,9 +221,9 @@ pub fn augment(reference: &Reference, root: Option<&RootFrame>, m: &Isometry3<f6
     };
     let offsets = tail_offsets(dist, tail.waypoint_spacing, tail.ease_steps);
     let dir = if dist > 0.0 { delta / dist } else { Vector3::zeros() };
-    // Upstream: `n` waypoints, then the goal pushed as its own frame (`offsets` ends with `dist`).
-    // Eased: the last eased waypoint is the goal.
-    let waypoints = if tail.ease_steps == 0 { n } else { offsets.len() };
+    // Upstream: `floor(dist / spacing)` waypoints (all offsets but the last, `dist`), then the goal
+    // pushed as its own frame. Eased: the last eased waypoint is the goal.
+    let waypoints = if tail.ease_steps == 0 { offsets.len() - 1 } else { offsets.len() };
     for (k, off) in offsets.iter().take(waypoints).enumerate() {
         // Pour and place: the rotation grows linearly over the waypoints, reaching the full angle
         // at the last one ([MJ] `reference.py`: rotation_step = angle / num_step).
