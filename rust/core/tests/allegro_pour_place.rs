@@ -17,12 +17,8 @@ use vividex_core::tasks::params::{sapien, TaskParams};
 use vividex_core::tasks::{pour, place_inside, ImitationTask, Mode, TaskOptions};
 use vividex_core::VividexError;
 
-fn data_dir() -> Option<PathBuf> {
-    let p = std::env::var("VIVIDEX_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/vividex-data")));
-    p.is_dir().then_some(p)
-}
+mod common;
+use common::data_dir;
 
 fn spec(dir: PathBuf, task: &str, stage: u8) -> EnvSpec {
     EnvSpec {

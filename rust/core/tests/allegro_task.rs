@@ -12,12 +12,8 @@ use vividex_core::tasks::params::{sapien, RewardParams};
 use vividex_core::tasks::{ImitationTask, Mode};
 use vividex_core::VividexError;
 
-fn data_dir() -> Option<PathBuf> {
-    let p = std::env::var("VIVIDEX_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/vividex-data")));
-    p.is_dir().then_some(p)
-}
+mod common;
+use common::data_dir;
 
 fn spec(dir: PathBuf, stage: u8, mode_name: &str, reward: RewardParams) -> EnvSpec {
     EnvSpec {

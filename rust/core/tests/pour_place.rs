@@ -5,17 +5,12 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::na::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use std::path::PathBuf;
 use vividex_core::tasks::builder::{build_assets, EnvSpec};
 use vividex_core::tasks::kind::TaskScene;
 use vividex_core::tasks::{ImitationTask, Mode, TaskOptions};
 
-fn data_dir() -> Option<PathBuf> {
-    let p = std::env::var("VIVIDEX_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/vividex-data")));
-    p.is_dir().then_some(p)
-}
+mod common;
+use common::data_dir;
 
 fn task(name: &str, options: TaskOptions, mode: Mode, stage: u8, seed: u64) -> Option<ImitationTask> {
     let dir = data_dir()?;

@@ -1,7 +1,6 @@
 //! Point clouds and RGB images of the upstream scene: points on the object's surface, crop,
 //! marker never seen, seeded sampling, frame features.
 
-use std::path::PathBuf;
 use std::sync::Arc;
 use vividex_core::model::{adroit, objects};
 use vividex_core::render::pointcloud::PointSource;
@@ -9,12 +8,8 @@ use vividex_core::render::{FrameFeatures, HandGeometry, PointCloudConfig, PointC
 use vividex_core::sim::{Scene, SimConfig};
 use rapier3d::na::{Isometry3, Vector3};
 
-fn data_dir() -> Option<PathBuf> {
-    let p = std::env::var("VIVIDEX_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/vividex-data")));
-    p.is_dir().then_some(p)
-}
+mod common;
+use common::data_dir;
 
 fn sugar_box_scene(dir: &std::path::Path) -> Scene {
     let robot = Arc::new(adroit::load_upstream(dir).unwrap());

@@ -1,18 +1,13 @@
 //! Retargeting (Eq. 1) on real references: accuracy, limits, couplings, kinematic pre-grasp.
 
-use std::path::PathBuf;
 use std::sync::Arc;
 use vividex_core::model::{adroit, objects};
 use vividex_core::reference::Trajectory;
 use vividex_core::retarget::pregrasp::kinematic_pregrasp;
 use vividex_core::retarget::{RetargetConfig, Retargeter};
 
-fn data_dir() -> Option<PathBuf> {
-    let p = std::env::var("VIVIDEX_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/vividex-data")));
-    p.is_dir().then_some(p)
-}
+mod common;
+use common::data_dir;
 
 const SEQS: [&str; 3] = [
     "ycb-006_mustard_bottle-20200709-subject-01-20200709_143211",

@@ -1,16 +1,11 @@
 //! Scene construction, kinematic consistency and servo tracking on the upstream Adroit hand.
 
-use std::path::PathBuf;
 use std::sync::Arc;
 use vividex_core::model::{adroit, objects};
 use vividex_core::sim::{Scene, SimConfig};
 
-fn data_dir() -> Option<PathBuf> {
-    let p = std::env::var("VIVIDEX_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/vividex-data")));
-    p.is_dir().then_some(p)
-}
+mod common;
+use common::data_dir;
 
 fn test_q(robot: &vividex_core::model::robot::Robot) -> Vec<f64> {
     let mut q: Vec<f64> = robot
@@ -105,7 +100,12 @@ fn velocity_targets_remove_the_servo_lag_on_a_ramp() {
             scene.step();
         }
         assert!(scene.is_finite());
-        ctrl[0] - scene.qpos()[0]
+        assert_eq!(scene.ctrl_velocity(), &vel[..]);
+        let lag = ctrl[0] - scene.qpos()[0];
+        // `set_ctrl` sets zero velocity targets again.
+        scene.set_ctrl(&ctrl).unwrap();
+        assert!(scene.ctrl_velocity().iter().all(|&v| v == 0.0));
+        lag
     };
     let (without, with) = (lag(false), lag(true));
     assert!(without > 0.015, "lag without a velocity target {without} m");

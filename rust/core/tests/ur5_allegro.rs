@@ -5,12 +5,8 @@ use std::path::PathBuf;
 use vividex_core::model::ur5_allegro;
 use vividex_core::reference::npz::{read_npz, NpyArray};
 
-fn data_dir() -> Option<PathBuf> {
-    let p = std::env::var("VIVIDEX_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/vividex-data")));
-    p.is_dir().then_some(p)
-}
+mod common;
+use common::data_dir;
 
 fn numeric(a: &NpyArray) -> (Vec<usize>, Vec<f64>) {
     match a {

@@ -683,8 +683,7 @@ impl Scene {
     /// Sets the servo targets (one per actuator, clipped to the control ranges), with zero
     /// velocity targets.
     pub fn set_ctrl(&mut self, ctrl: &[f64]) -> Result<()> {
-        let zero = vec![0.0; self.robot.actuators.len()];
-        self.set_ctrl_with_velocity(ctrl, &zero)
+        self.apply_ctrl(ctrl, None)
     }
 
     /// Sets the servo targets and their velocity targets (rad/s or m/s, one per actuator).
@@ -694,9 +693,15 @@ impl Scene {
     /// `c v`: the drive force becomes `kp (ctrl - q) + c (v - qdot)`.
     pub fn set_ctrl_with_velocity(&mut self, ctrl: &[f64], velocity: &[f64]) -> Result<()> {
         check_len("ctrl", ctrl, self.robot.actuators.len())?;
-        check_finite("ctrl", ctrl)?;
         check_len("ctrl velocity", velocity, self.robot.actuators.len())?;
         check_finite("ctrl velocity", velocity)?;
+        self.apply_ctrl(ctrl, Some(velocity))
+    }
+
+    /// Clips and applies the targets; `None` = zero velocity targets (no per-servo lead term).
+    fn apply_ctrl(&mut self, ctrl: &[f64], velocity: Option<&[f64]>) -> Result<()> {
+        check_len("ctrl", ctrl, self.robot.actuators.len())?;
+        check_finite("ctrl", ctrl)?;
         let clipped: Vec<f64> = ctrl
             .iter()
             .zip(&self.robot.actuators)
@@ -705,16 +710,21 @@ impl Scene {
         let targets: Vec<(Dof, f64, f64)> = self
             .actuator_dof
             .iter()
-            .zip(&clipped)
-            .zip(velocity.iter().zip(&self.actuator_lead))
-            .map(|((&(j, kp), &c), (&vel, &lead))| (self.dofs[j], kp, c + lead * vel))
+            .enumerate()
+            .map(|(a, &(j, kp))| {
+                let lead = velocity.map_or(0.0, |v| self.actuator_lead[a] * v[a]);
+                (self.dofs[j], kp, clipped[a] + lead)
+            })
             .collect();
         let mb = self.mb_mut();
         for (d, kp, rest) in targets {
             mb.link_mut(d.link).unwrap().joint.set_spring(d.axis, kp as Real, rest as Real);
         }
         self.state.ctrl = clipped;
-        self.state.ctrl_velocity = velocity.to_vec();
+        match velocity {
+            Some(v) => self.state.ctrl_velocity.copy_from_slice(v),
+            None => self.state.ctrl_velocity.fill(0.0),
+        }
         Ok(())
     }
 
