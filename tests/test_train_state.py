@@ -81,6 +81,38 @@ def test_init_from_fine_tunes_a_policy_in_its_env_with_overrides(tmp_path):
               progress=False, verbose=False)
 
 
+def test_precision_fine_tune_sets_log_std_and_preset_fields(tmp_path):
+    from stable_baselines3 import PPO
+
+    src = tmp_path / "src"
+    train(tiny(), total_steps=64, out_dir=src, seed=3, data_dir=None, progress=False, verbose=False)
+    source_log_std = PPO.load(src / "last.zip", device="cpu").policy.log_std.detach().numpy()
+    assert np.all(source_log_std > -1.2)  # the fast preset's -1.0 after one small update
+    ft = tmp_path / "ft"
+    train(tiny(), total_steps=64, out_dir=ft, seed=5, data_dir=None, progress=False, verbose=False,
+          init_from=src / "last.zip", log_std=-2.5, preset_overrides={"learning_rate": 5e-5})
+    config = json.loads((ft / "config.json").read_text())
+    assert config["preset"]["learning_rate"] == 5e-5 and config["init_from"]["log_std"] == -2.5
+    model = PPO.load(ft / "last.zip", device="cpu")
+    # Set before training, then moved by one epoch at 5e-5 only.
+    np.testing.assert_allclose(model.policy.log_std.detach().numpy(), -2.5, atol=0.05)
+    assert model.learning_rate == 5e-5
+    # A resume keeps the stored fields (and refuses new ones).
+    train("fast", total_steps=128, out_dir=ft, resume=True, progress=False, verbose=False)
+    assert json.loads((ft / "config.json").read_text())["preset"]["learning_rate"] == 5e-5
+    with pytest.raises(ValueError, match="preset_overrides"):
+        train("fast", total_steps=192, out_dir=ft, resume=True, progress=False, verbose=False,
+              preset_overrides={"learning_rate": 1e-3})
+    with pytest.raises(ValueError, match="init_from"):
+        train(tiny(), total_steps=64, out_dir=tmp_path / "x", log_std=-2.0, progress=False, verbose=False)
+    with pytest.raises(ValueError, match="log_std must lie"):
+        train(tiny(), total_steps=64, out_dir=tmp_path / "y", init_from=src / "last.zip", log_std=3.0,
+              progress=False, verbose=False)
+    with pytest.raises(ValueError, match="unknown preset field"):
+        train(tiny(), total_steps=64, out_dir=tmp_path / "z", preset_overrides={"learning_rat": 1e-4},
+              progress=False, verbose=False)
+
+
 def test_same_seed_same_statistics(tmp_path):
     from stable_baselines3 import PPO
 

@@ -4,6 +4,7 @@ Subcommands::
 
     vividex train-state --preset fast --trajectory NAME --steps N --out DIR --seed S
                         [--data-dir D] [--object O] [--resume | --overwrite]
+                        [--init-from ZIP [--log-std S]] [--preset-overrides JSON]
                         [--eval-every N] [--eval-episodes N] [--checkpoint-every N]
                         [--curriculum-every N] [--curriculum-episodes N] [--env-kwargs JSON]
                         [--no-progress] [--quiet]
@@ -101,6 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--init-from", default=None, metavar="ZIP",
                    help="fine-tune: start a new run from this policy (its env kwargs, stage and weights; "
                         "--env-kwargs merged over them)")
+    t.add_argument("--preset-overrides", type=_json_dict, default=None, metavar="JSON",
+                   help="preset fields to change for a new run or fine-tune, e.g. '{\"learning_rate\": 5e-5}'")
+    t.add_argument("--log-std", type=float, default=None,
+                   help="with --init-from: set the policy's log-std to this value (less exploration noise)")
     t.add_argument("--eval-every", type=_positive_int, default=None, help="env steps between evaluations")
     t.add_argument("--eval-episodes", type=_nonneg_int, default=None, help="episodes per evaluation (0: none)")
     t.add_argument("--checkpoint-every", type=_positive_int, default=None, help="env steps between checkpoints")
@@ -227,6 +232,7 @@ def _cmd_train(a: argparse.Namespace) -> int:
         progress=not a.no_progress, extra_env_kwargs=a.env_kwargs, checkpoint_every=a.checkpoint_every,
         curriculum_every=a.curriculum_every, curriculum_episodes=a.curriculum_episodes,
         overwrite=a.overwrite, verbose=not a.quiet, env_id=a.env, init_from=a.init_from,
+        preset_overrides=a.preset_overrides, log_std=a.log_std,
     )
     return 130 if summary.get("interrupted") else 0
 

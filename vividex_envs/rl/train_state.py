@@ -483,6 +483,8 @@ def train(
     verbose: bool = True,
     env_id: str | None = None,
     init_from: str | os.PathLike | None = None,
+    preset_overrides: dict[str, Any] | None = None,
+    log_std: float | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a PPO state policy; returns the run summary (also in summary.json).
 
@@ -516,6 +518,12 @@ def train(
             from this policy zip (or run directory), in the env of its ``.json`` sidecar with
             ``extra_env_kwargs`` merged over it, at its curriculum stage. The step count starts at 0.
             Not with ``resume``.
+        preset_overrides: preset fields to change for a new run or fine-tune (e.g.
+            ``{"learning_rate": 5e-5}``); stored in config.json, so a resume keeps them. Not with
+            ``resume``.
+        log_std: fine-tune only: set every action dimension's log-std to this value after loading
+            ``init_from`` (which otherwise keeps the policy's learned log-std). Lower exploration
+            noise for a precision fine-tune.
 
     Raises:
         FileExistsError: ``out_dir`` holds a run and neither resume nor overwrite was given.
@@ -542,6 +550,17 @@ def train(
 
         init_from = _resolve_policy_path(init_from)
         init_meta = load_policy_metadata(init_from)
+    if log_std is not None:
+        if init_from is None:
+            raise ValueError("log_std sets a fine-tune's log-std: it needs init_from (a new run uses the "
+                             "preset's log_std_init, e.g. preset_overrides={'log_std_init': -1.6})")
+        log_std = float(log_std)
+        if not -5.0 <= log_std <= 1.0:
+            raise ValueError(f"log_std must lie in [-5, 1], got {log_std}")
+    overrides = dict(preset_overrides or {})
+    if overrides and resume:
+        raise ValueError("preset_overrides: a resumed run keeps its stored preset; start a fine-tune "
+                         "(init_from) to change it")
     resuming = bool(resume) and last.is_file()
     if resume and not resuming and verbose:
         print(f"[resume] no {last}: starting a new run", flush=True)
@@ -582,7 +601,7 @@ def train(
             return json.loads(summary_path.read_text()) if summary_path.is_file() else {
                 "out_dir": str(out), "num_timesteps": done, "stage": stage, "steps_this_session": 0}
     elif init_meta is not None:
-        p = get_preset(preset)
+        p = get_preset(preset, **overrides)
         env_kw = {**_strip(init_meta.get("env_kwargs", {})), **extra}
         for key, given in (("trajectory", _normalise_trajectory(trajectory)), ("object", object)):
             if given is not None:
@@ -595,7 +614,7 @@ def train(
             raise ValueError(f"init_from: the policy was trained on {stored_env!r}, not {env_id!r}")
         env_id = stored_env
     else:
-        p = get_preset(preset)
+        p = get_preset(preset, **overrides)
         env_kw = {**p.env_kwargs(), "object": object, "trajectory": _normalise_trajectory(trajectory), **extra}
         if "trajectory" in extra:
             env_kw["trajectory"] = _normalise_trajectory(extra["trajectory"])
@@ -632,14 +651,14 @@ def train(
     try:
         return _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_steps, out, last,
                       eval_every, eval_episodes, eval_seed, checkpoint_every, curriculum, progress, device, verbose,
-                      env_id, init_from=init_from, init_meta=init_meta)
+                      env_id, init_from=init_from, init_meta=init_meta, log_std=log_std)
     finally:
         torch.set_num_threads(torch_threads_before)
 
 
 def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_steps, out, last,
            eval_every, eval_episodes, eval_seed, checkpoint_every, curriculum, progress, device, verbose,
-           env_id="ViViDex-Relocate-v0", init_from=None, init_meta=None):
+           env_id="ViViDex-Relocate-v0", init_from=None, init_meta=None, log_std=None):
     from vividex_envs.vector import make_sb3_vec_env
 
     data_s = None if data is None else str(data)
@@ -671,6 +690,11 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
                 model.set_parameters(str(init_from), exact_match=False, device=device)
             except (RuntimeError, ValueError, KeyError) as e:
                 raise ValueError(f"init_from {str(init_from)!r} does not fit this env / preset: {e}") from e
+            if log_std is not None:
+                import torch
+
+                with torch.no_grad():
+                    model.policy.log_std.fill_(log_std)
         start = 0
         config = {
             "preset": p.to_dict(),
@@ -688,7 +712,8 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
             "command": sys.argv,
             **({} if init_from is None else {"init_from": {"policy": str(init_from),
                                                           "num_timesteps": (init_meta or {}).get("num_timesteps"),
-                                                          "stage": (init_meta or {}).get("stage")}}),
+                                                          "stage": (init_meta or {}).get("stage"),
+                                                          **({} if log_std is None else {"log_std": log_std})}}),
             "time": time.strftime("%Y-%m-%d %H:%M:%S"),
             "versions": _versions(),
         }
