@@ -180,3 +180,14 @@ def test_pour_run_records_and_evaluates_its_success_fraction(tmp_path):
     assert res["env_id"] == "ViViDex-Pour-v0" and res["task"] == "pour"
     assert res["episodes"][0]["length"] == 100  # pour's horizon, not relocate's 60
     assert "success (%)" in markdown_table(res)
+
+
+def test_cli_fine_tune_flags_reach_train(tmp_path, capsys):
+    from vividex_envs.cli import main
+
+    # --log-std without --init-from is refused with the reason, before anything is written.
+    assert main(["train-state", "--steps", "64", "--out", str(tmp_path / "a"), "--log-std", "-2"]) == 2
+    assert "init_from" in capsys.readouterr().err and not (tmp_path / "a").exists()
+    assert main(["train-state", "--steps", "64", "--out", str(tmp_path / "b"),
+                 "--preset-overrides", '{"n_envs": 0}']) == 2
+    assert "n_envs" in capsys.readouterr().err
