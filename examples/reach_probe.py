@@ -1,0 +1,69 @@
+"""Which test episodes ask the Adroit root to slide past its range, and what that costs SR10 / SR3.
+
+Stage 2 rotates each reference by a yaw of up to 15 deg about the object and carries its tail to a
+goal with x in [-0.3, 0.1] m (spec section 1). The forearm's root slides (ARTx = world -x, range
++-0.25 m) then have to cover both the rotation (the forearm base sits 0.7 m from the object) and
+the carry; for some episodes the reference's ARTx leaves the range and the hand can reach the goal
+only by turning the root hinges. This script resets the policy's env for the seeds of an
+evaluation (no stepping), flags the episodes whose reference root leaves its range, and splits the
+evaluation's per-episode CSV (from ``vividex evaluate ... --out``) by that flag.
+
+    python examples/reach_probe.py policies/relocate/<seq>.zip docs/eval_<name>.csv --data ../shared/vividex-data
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def reference_root_overshoot(policy: str, data: str | None, seeds: list[int]) -> np.ndarray:
+    """Per seed, how far (m) the reference's root slides go past their range (<= 0: inside), per axis."""
+    import gymnasium as gym
+
+    import vividex_envs  # noqa: F401 (registers the envs)
+    from vividex_envs.rl.evaluate import load_policy_metadata
+
+    meta = load_policy_metadata(policy)
+    kw = {k: v for k, v in meta["env_kwargs"].items() if v is not None}
+    env = gym.make(meta.get("env_id", "ViViDex-Relocate-v0"), data_dir=data, mode="test", **kw)
+    env.unwrapped.set_stage(int(meta.get("stage", 2)))
+    # Adroit root slide ranges (robots/adroit/base.xml; spec section 6): ARTx +-0.25, ARTy +-0.2,
+    # ARTz [-0.3, 0.5] m.
+    lo, hi = np.array([-0.25, -0.2, -0.3]), np.array([0.25, 0.2, 0.5])
+    out = []
+    for s in seeds:
+        env.reset(seed=s)
+        q = np.asarray(env.unwrapped.episode_reference()["qpos"])[:, :3]
+        out.append(np.maximum(q.max(0) - hi, lo - q.min(0)))
+    env.close()
+    return np.asarray(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("policy")
+    ap.add_argument("eval_csv", help="per-episode CSV of `vividex evaluate --out`")
+    ap.add_argument("--data", default=None, help="data directory (default: $VIVIDEX_DATA)")
+    a = ap.parse_args()
+    import pandas as pd
+
+    d = pd.read_csv(a.eval_csv)
+    over = reference_root_overshoot(a.policy, a.data, [int(s) for s in d["seed"]])
+    outside = (over > 0).any(axis=1)
+    dist = d["final_goal_distance"].to_numpy()
+    print("| episodes | count | SR10 | SR5 | SR3 | mean final distance (cm) |")
+    print("|---|---|---|---|---|---|")
+    for name, m in (("reference root inside its range", ~outside), ("reference root outside its range", outside),
+                    ("all", np.ones_like(outside))):
+        if m.sum() == 0:
+            continue
+        x = dist[m]
+        print(f"| {name} | {m.sum()} | {(x < 0.10).mean():.2f} | {(x < 0.05).mean():.2f} | {(x < 0.03).mean():.2f} "
+              f"| {100 * x.mean():.2f} |")
+    print(f"\nlargest overshoot per axis (x, y, z), m: {np.round(over.max(0), 3).tolist()}")
+
+
+if __name__ == "__main__":
+    main()
