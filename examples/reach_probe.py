@@ -29,9 +29,12 @@ def reference_root_overshoot(policy: str, data: str | None, seeds: list[int]) ->
     kw = {k: v for k, v in meta["env_kwargs"].items() if v is not None}
     env = gym.make(meta.get("env_id", "ViViDex-Relocate-v0"), data_dir=data, mode="test", **kw)
     env.unwrapped.set_stage(int(meta.get("stage", 2)))
-    # Adroit root slide ranges (robots/adroit/base.xml; spec section 6): ARTx +-0.25, ARTy +-0.2,
-    # ARTz [-0.3, 0.5] m.
-    lo, hi = np.array([-0.25, -0.2, -0.3]), np.array([0.25, 0.2, 0.5])
+    from vividex_envs._vividex import robot_info
+
+    # The root slides' ranges from the model (ARTx +-0.25, ARTy +-0.2, ARTz [-0.3, 0.5] m).
+    info = robot_info("adroit", data_dir=data)
+    limits = dict(zip(info["joint_names"], info["joint_limits"]))
+    lo, hi = (np.array([limits[j][k] for j in ("ARTx", "ARTy", "ARTz")]) for k in (0, 1))
     out = []
     for s in seeds:
         env.reset(seed=s)
