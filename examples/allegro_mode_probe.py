@@ -16,7 +16,7 @@ import numpy as np
 
 import vividex_envs  # noqa: F401  (registers the envs)
 
-POLICY = "policies/allegro/relocate/ycb-006_mustard_bottle-20200709-subject-01-20200709_143211"
+POLICY = "policies/allegro/relocate/full_reward/ycb-006_mustard_bottle-20200709-subject-01-20200709_143211"
 
 
 def main() -> None:
