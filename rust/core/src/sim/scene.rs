@@ -692,7 +692,7 @@ impl Scene {
     /// velocity target `v` moves the rest point to `ctrl + (c / kp) v`, which adds the force
     /// `c v`: the drive force becomes `kp (ctrl - q) + c (v - qdot)`.
     pub fn set_ctrl_with_velocity(&mut self, ctrl: &[f64], velocity: &[f64]) -> Result<()> {
-        check_len("ctrl", ctrl, self.robot.actuators.len())?;
+        // `apply_ctrl` checks `ctrl`.
         check_len("ctrl velocity", velocity, self.robot.actuators.len())?;
         check_finite("ctrl velocity", velocity)?;
         self.apply_ctrl(ctrl, Some(velocity))

@@ -555,7 +555,9 @@ impl ImitationTask {
         (0..self.config.params.horizon).map(|t| self.action_for_ctrl(&self.reference_ctrl(t), t)).collect()
     }
 
-    fn ctrl_for_action(&self, action: &[f64]) -> Result<Vec<f64>> {
+    /// Servo targets of `action` at the current step; `reference` = `self.reference_ctrl(t)`,
+    /// computed once per step by the caller.
+    fn ctrl_for_action(&self, action: &[f64], reference: &[f64]) -> Result<Vec<f64>> {
         let acts = &self.scene.robot.actuators;
         Ok(match self.config.action_mode {
             ActionMode::Absolute => acts
@@ -567,10 +569,9 @@ impl ImitationTask {
                 })
                 .collect(),
             ActionMode::Residual { .. } => {
-                let base = self.reference_ctrl(self.state.t);
                 acts.iter()
                     .zip(action)
-                    .zip(base)
+                    .zip(reference)
                     .enumerate()
                     .map(|(i, ((a, x), b))| b + x.clamp(-1.0, 1.0) * self.residual_bound(i) * 0.5 * (a.ctrlrange.1 - a.ctrlrange.0))
                     .collect()
@@ -580,8 +581,7 @@ impl ImitationTask {
                 // The previous targets (not the measured joints) are integrated: the drives' lag
                 // does not eat the motion (arm_action.rs).
                 let prev = self.scene.ctrl().to_vec();
-                let reference = self.reference_ctrl(self.state.t);
-                let targets = arm.targets(&self.scene.robot, &prev, action, Some(&reference))?;
+                let targets = arm.targets(&self.scene.robot, &prev, action, Some(reference))?;
                 self.scene.ctrl_for_qpos(&targets)
             }
         })
@@ -593,7 +593,7 @@ impl ImitationTask {
     /// joint velocities), in the relative mode the reference's rate of change (the policy's
     /// offset stays a position correction, so exploration noise is not turned into velocity
     /// kicks). Clipped to +-pi rad/s, the IK's clip.
-    fn ctrl_velocity_for(&self, ctrl: &[f64]) -> Vec<f64> {
+    fn ctrl_velocity_for(&self, ctrl: &[f64], reference: &[f64]) -> Vec<f64> {
         let mut v = vec![0.0; ctrl.len()];
         let ActionMode::Arm(mode) = self.config.action_mode else { return v };
         if !self.config.sim.drive_velocity_targets {
@@ -605,7 +605,7 @@ impl ImitationTask {
                 if self.state.t == 0 {
                     return v;
                 }
-                (self.reference_ctrl(self.state.t - 1), self.reference_ctrl(self.state.t))
+                (self.reference_ctrl(self.state.t - 1), reference.to_vec())
             }
             ArmActionMode::Twist | ArmActionMode::Joint => (self.scene.ctrl().to_vec(), ctrl.to_vec()),
         };
@@ -648,8 +648,9 @@ impl ImitationTask {
     /// Applies an action for one control step.
     pub fn step(&mut self, action: &[f64]) -> Result<StepResult> {
         self.check_action(action)?;
-        let ctrl = self.ctrl_for_action(action)?;
-        let velocity = self.ctrl_velocity_for(&ctrl);
+        let reference = self.reference_ctrl(self.state.t);
+        let ctrl = self.ctrl_for_action(action, &reference)?;
+        let velocity = self.ctrl_velocity_for(&ctrl, &reference);
         self.scene.set_ctrl_with_velocity(&ctrl, &velocity)?;
         self.scene.step();
         self.state.t += 1;
