@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -58,3 +60,30 @@ def test_unknown_hand_and_missing_data_are_clear_errors(data_dir):
         _vividex.Simulator(data_dir=str(data_dir), hand="shadow")
     with pytest.raises(FileNotFoundError, match="data directory"):
         _vividex.Simulator(hand="allegro")
+
+
+def test_force_limits_cap_the_squeeze(data_dir):
+    """``sim={"servo_force_limits": True}`` (spec section 3: fingers 10 Nm) caps how hard a
+    squeezed grasp presses: the fingers sink less deep into the bottle, and the grasp still lifts."""
+    traj = allegro_traj(data_dir, PROTOCOL1["006_mustard_bottle"])
+    free = scripted_grasp_allegro(traj, str(data_dir), sim_options={"solver_iterations": 20}, squeeze=1.0)
+    capped = scripted_grasp_allegro(traj, str(data_dir), squeeze=1.0,
+                                    sim_options={"solver_iterations": 20, "servo_force_limits": True})
+    assert free.finite and capped.finite
+    assert capped.penetration < 0.6 * free.penetration, (capped.penetration, free.penetration)
+    assert capped.lift >= 0.095, f"force-limited grasp lifted only {capped.lift:.3f} m"
+
+
+def test_force_limited_drives_keep_the_trained_grasp(data_dir):
+    """The R1 mustard policy (trained without limits) still relocates the bottle with the spec's
+    force limits when the solver converges (20 iterations; docs/allegro.md "Force limits")."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from vividex_envs.rl.evaluate import load_policy_metadata, run_episodes
+
+    policy = Path(__file__).parent.parent / "policies/allegro/relocate" / f"{PROTOCOL1['006_mustard_bottle']}.zip"
+    kw = {k: v for k, v in load_policy_metadata(policy)["env_kwargs"].items() if k != "sim"}
+    env = gym.make("ViViDex-Relocate-v0", **kw, data_dir=str(data_dir), mode="test", stage=2,
+                   sim={"timestep": 0.005, "substeps": 10, "servo_force_limits": True, "solver_iterations": 20})
+    rows = run_episodes(env, PPO.load(policy, device="cpu"), range(3))
+    assert sum(r["SR10"] for r in rows) >= 2, rows

@@ -265,7 +265,7 @@ class RelocateEnv(gym.Env):
     | `grasp_squeeze` | 0.0 | rad added to the reference's finger targets (`*J2`, `THJ3`, `-THJ0`) from the end of the pre-grasp on: the retargeted reference barely presses on the object (docs/physics.md) |
     | `tail_ease_steps` | 0 | frames over which the reference tail slows to rest at the goal (0 = upstream: 2 cm per step up to the goal, then a dead stop, which the kp 175 root servos overshoot by 5-8 cm; docs/results.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
-    | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, ... |
+    | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, `contact_frequency`, `contact_damping_ratio`, `allowed_linear_error`, `coulomb_friction`, `pgs_iterations`, `drive_velocity_targets`, `servo_force_limits` (the Allegro drives' force limits, arm 500 / fingers 10 Nm; off by default, needs about 20 `solver_iterations`, docs/allegro.md) |
     | `obs_mode` | `"state"` | `"state"` (the table above), `"pointcloud"` or `"state+pointcloud"` (Dict observations, see Point-cloud observations) |
     | `point_cloud` | upstream | dict of point-cloud options (see Point-cloud observations) |
     | `render_mode` | `None` | `None` or `"rgb_array"`: `render()` returns an (H, W, 3) uint8 image |

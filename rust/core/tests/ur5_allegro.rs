@@ -330,3 +330,51 @@ fn arm_scene_is_deterministic_and_restores_exactly() {
     a.restore(&snap);
     assert_eq!(ra, run(&mut a), "restore is not exact");
 }
+
+#[test]
+fn force_limited_drives_cap_the_servo_force_and_keep_tracking() {
+    // `SimConfig::servo_force_limits` (spec section 3: arm 500 Nm, fingers 10 Nm): the servos
+    // become joint motors whose drive force kp (target - q) + c (v_target - qdot) is clipped.
+    use std::sync::Arc;
+    use vividex_core::sim::{Scene, SimConfig};
+    let Some(dir) = data_dir() else { return };
+    let robot = Arc::new(ur5_allegro::load(Some(&dir)).unwrap());
+    assert_eq!(robot.actuators[0].force_limit, Some(500.0));
+    assert_eq!(robot.actuators[6].force_limit, Some(10.0));
+    let limited = SimConfig { servo_force_limits: true, solver_iterations: 20, ..SimConfig::sapien() };
+    let q0 = ur5_allegro::initial_qpos(&robot);
+    // Worst lag of the arm joints behind a 0.2 rad/s ramp over 1 s, with or without the ramp's
+    // velocity as the velocity target.
+    let lag = |config: SimConfig, with_velocity: bool| {
+        let mut scene = Scene::new(robot.clone(), None, config).unwrap();
+        scene.set_qpos(&q0).unwrap();
+        scene.set_ctrl(&scene.ctrl_for_qpos(&q0)).unwrap();
+        scene.step();
+        let (dt, speed) = (scene.config.control_dt(), 0.2);
+        let mut worst: f64 = 0.0;
+        for k in 1..=20 {
+            let mut target = q0.clone();
+            let mut vel = vec![0.0; 22];
+            for i in 0..6 {
+                let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+                target[i] += sign * speed * dt * k as f64;
+                if with_velocity {
+                    vel[i] = sign * speed;
+                }
+            }
+            scene.set_ctrl_with_velocity(&scene.ctrl_for_qpos(&target), &vel).unwrap();
+            scene.step();
+            let got = scene.qpos();
+            worst = worst.max((0..6).map(|i| (got[i] - target[i]).abs()).fold(0.0, f64::max));
+        }
+        assert!(scene.is_finite());
+        worst
+    };
+    // With the velocity target the drive force stays small and the limit does not bind: the
+    // motor-driven arm tracks the ramp as the spring servo does (free space; the limit binds in
+    // contact, tests/test_allegro.py::test_force_limits_cap_the_squeeze).
+    let (free, capped) = (lag(SimConfig::sapien(), true), lag(limited, true));
+    assert!(free < 0.01 && capped < 0.01, "lag with velocity targets: {free} / {capped} rad");
+    let without = lag(SimConfig::sapien(), false);
+    assert!(without > 0.02, "without the velocity target the servo lags c / kp x speed, got {without} rad");
+}

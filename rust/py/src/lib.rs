@@ -172,11 +172,12 @@ fn sim_config_from(base: SimConfig, s: &Bound<'_, PyDict>) -> PyResult<SimConfig
             "coulomb_friction" => c.coulomb_friction = v.extract()?,
             "pgs_iterations" => c.pgs_iterations = v.extract()?,
             "drive_velocity_targets" => c.drive_velocity_targets = v.extract()?,
+            "servo_force_limits" => c.servo_force_limits = v.extract()?,
             other => {
                 return Err(to_py(VividexError::unknown(
                     "sim option",
                     other,
-                    &["timestep", "substeps", "solver_iterations", "contact_frequency", "contact_damping_ratio", "allowed_linear_error", "coulomb_friction", "pgs_iterations", "drive_velocity_targets"],
+                    &["timestep", "substeps", "solver_iterations", "contact_frequency", "contact_damping_ratio", "allowed_linear_error", "coulomb_friction", "pgs_iterations", "drive_velocity_targets", "servo_force_limits"],
                 )))
             }
         }

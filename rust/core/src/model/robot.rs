@@ -15,8 +15,9 @@ pub struct Actuator {
     pub ctrlrange: (f64, f64),
     /// Stiffness of the position servo (N/m or Nm/rad).
     pub kp: f64,
-    /// Largest servo force (N or Nm), `None` for unlimited (MJCF servos). The scene enforces it
-    /// by keeping the spring's rest point within `force_limit / kp` of the joint every substep.
+    /// Largest servo force (N or Nm), `None` for unlimited (MJCF servos). Enforced only with
+    /// `SimConfig::servo_force_limits`: the scene then drives the joint with a rapier joint motor
+    /// (stiffness kp, the joint's damping) whose impulse is clipped at `force_limit x dt`.
     pub force_limit: Option<f64>,
 }
 

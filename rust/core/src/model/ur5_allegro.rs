@@ -207,7 +207,8 @@ fn add_drives(robot: &mut Robot) {
             joint: qi,
             ctrlrange: limits[qi],
             kp: drive_of(qi).0,
-            force_limit: None,
+            // Applied only with `SimConfig::servo_force_limits`.
+            force_limit: Some(drive_of(qi).2),
         })
         .collect();
 }

@@ -71,6 +71,10 @@ pub struct SimConfig {
     /// PhysX drive with `set_drive_velocity_target` does (the SAPIEN version's arm, [SP]), instead
     /// of braking a moving target towards zero velocity (a lag of damping / kp).
     pub drive_velocity_targets: bool,
+    /// Servo force limits: cap each servo's spring force at its actuator's `force_limit` (the
+    /// UR5 + Allegro drives: arm 500 Nm, fingers 10 Nm, spec section 3). Off by default: the
+    /// policies in `policies/allegro/` were trained without them (docs/allegro.md "Force limits").
+    pub servo_force_limits: bool,
 }
 
 impl Default for SimConfig {
@@ -88,6 +92,7 @@ impl Default for SimConfig {
             table_center: [0.0, 0.0],
             table_half_extents: [0.45, 0.45],
             drive_velocity_targets: false,
+            servo_force_limits: false,
         }
     }
 }
@@ -113,6 +118,18 @@ impl SimConfig {
     /// Duration of one control step (s).
     pub fn control_dt(&self) -> f64 {
         self.timestep * self.substeps as f64
+    }
+}
+
+/// The rapier joint axis of a [`Dof::axis`] (spatial index: 0 linear x, 3 angular x).
+fn motor_axis(axis: usize) -> JointAxis {
+    match axis {
+        0 => JointAxis::LinX,
+        1 => JointAxis::LinY,
+        2 => JointAxis::LinZ,
+        3 => JointAxis::AngX,
+        4 => JointAxis::AngY,
+        _ => JointAxis::AngZ,
     }
 }
 
@@ -178,8 +195,9 @@ pub struct Scene {
     pub extras: Vec<RigidBodyHandle>,
     /// Per actuator: qpos index, kp.
     actuator_dof: Vec<(usize, f64)>,
-    /// Actuators with a force limit: (actuator index, limit / kp).
-    force_limited: Vec<(usize, f64)>,
+    /// Per actuator: `Some(damping)` where the servo is a force-limited joint motor
+    /// ([`SimConfig::servo_force_limits`]), `None` for the implicit spring + joint damping.
+    motor_damping: Vec<Option<f64>>,
     /// Per actuator: joint damping / kp (s), the rest-point shift per unit velocity target.
     actuator_lead: Vec<f64>,
 }
@@ -416,12 +434,24 @@ impl Scene {
             }
         }
         let actuator_dof: Vec<(usize, f64)> = robot.actuators.iter().map(|a| (a.joint, a.kp)).collect();
-        let force_limited: Vec<(usize, f64)> = robot
-            .actuators
-            .iter()
-            .enumerate()
-            .filter_map(|(i, a)| a.force_limit.filter(|_| a.kp > 0.0).map(|f| (i, f / a.kp)))
-            .collect();
+        // Force-limited servos become rapier joint motors (a PD constraint whose impulse is
+        // clipped at limit x dt, as a PhysX drive with a force limit); their DoF's damping moves
+        // into the motor.
+        let mut motor_damping = vec![None; robot.actuators.len()];
+        if config.servo_force_limits {
+            let mb = mb_joints.get_multibody_mut(mb_index).unwrap();
+            for (i, a) in robot.actuators.iter().enumerate() {
+                let Some(limit) = a.force_limit.filter(|_| a.kp > 0.0) else { continue };
+                let d = dofs[a.joint];
+                let damping = robot.joints[a.joint].1.damping;
+                mb.damping_mut()[d.assembly] = 0.0;
+                let data = &mut mb.link_mut(d.link).unwrap().joint.data;
+                let axis = motor_axis(d.axis);
+                data.set_motor_model(axis, MotorModel::ForceBased);
+                data.set_motor_max_force(axis, limit as Real);
+                motor_damping[i] = Some(damping);
+            }
+        }
         let actuator_lead: Vec<f64> = robot
             .actuators
             .iter()
@@ -485,7 +515,7 @@ impl Scene {
             object,
             extras: vec![],
             actuator_dof,
-            force_limited,
+            motor_damping,
             actuator_lead,
         };
         let zero = vec![0.0; scene.robot.dof()];
@@ -707,18 +737,26 @@ impl Scene {
             .zip(&self.robot.actuators)
             .map(|(c, a)| c.clamp(a.ctrlrange.0, a.ctrlrange.1))
             .collect();
-        let targets: Vec<(Dof, f64, f64)> = self
+        let targets: Vec<(Dof, f64, f64, f64, Option<f64>)> = self
             .actuator_dof
             .iter()
             .enumerate()
             .map(|(a, &(j, kp))| {
-                let lead = velocity.map_or(0.0, |v| self.actuator_lead[a] * v[a]);
-                (self.dofs[j], kp, clipped[a] + lead)
+                let vel = velocity.map_or(0.0, |v| v[a]);
+                (self.dofs[j], kp, clipped[a], vel, self.motor_damping[a])
             })
             .collect();
+        let leads = self.actuator_lead.clone();
         let mb = self.mb_mut();
-        for (d, kp, rest) in targets {
-            mb.link_mut(d.link).unwrap().joint.set_spring(d.axis, kp as Real, rest as Real);
+        for (a, (d, kp, target, vel, motor)) in targets.into_iter().enumerate() {
+            let joint = &mut mb.link_mut(d.link).unwrap().joint;
+            match motor {
+                // Drive force kp (target - q) + c (vel - qdot), clipped at the limit by the solver.
+                Some(c) => {
+                    joint.data.set_motor(motor_axis(d.axis), target as Real, vel as Real, kp as Real, c as Real);
+                }
+                None => joint.set_spring(d.axis, kp as Real, (target + leads[a] * vel) as Real),
+            }
         }
         self.state.ctrl = clipped;
         match velocity {
@@ -736,31 +774,7 @@ impl Scene {
     /// Advances one control step (`substeps` physics steps) with the current targets.
     pub fn step(&mut self) {
         for _ in 0..self.config.substeps {
-            self.limit_servo_forces();
             self.physics_step();
-        }
-    }
-
-    /// Force-limited servos: the spring rest point is kept within `limit / kp` of the joint, so
-    /// the spring force never exceeds the limit (no-op for robots without limits, e.g. Adroit).
-    fn limit_servo_forces(&mut self) {
-        if self.force_limited.is_empty() {
-            return;
-        }
-        let q = self.qpos();
-        let updates: Vec<(Dof, f64, f64)> = self
-            .force_limited
-            .iter()
-            .map(|&(a, reach)| {
-                let (j, kp) = self.actuator_dof[a];
-                let wanted = self.state.ctrl[a] + self.actuator_lead[a] * self.state.ctrl_velocity[a];
-                let rest = q[j] + (wanted - q[j]).clamp(-reach, reach);
-                (self.dofs[j], kp, rest)
-            })
-            .collect();
-        let mb = self.mb_mut();
-        for (d, kp, rest) in updates {
-            mb.link_mut(d.link).unwrap().joint.set_spring(d.axis, kp as Real, rest as Real);
         }
     }
 
