@@ -71,9 +71,11 @@ pub struct SimConfig {
     /// PhysX drive with `set_drive_velocity_target` does (the SAPIEN version's arm, [SP]), instead
     /// of braking a moving target towards zero velocity (a lag of damping / kp).
     pub drive_velocity_targets: bool,
-    /// Servo force limits: cap each servo's spring force at its actuator's `force_limit` (the
-    /// UR5 + Allegro drives: arm 500 Nm, fingers 10 Nm, spec section 3). Off by default: the
-    /// policies in `policies/allegro/` were trained without them (docs/allegro.md "Force limits").
+    /// Servo force limits: servos with a `force_limit` (the UR5 + Allegro drives: arm 500 Nm,
+    /// fingers 10 Nm, spec section 3) become joint motors whose whole drive force
+    /// `kp (target - q) + c (v_target - qdot)` is clipped at the limit. Off by default: the
+    /// policies in `policies/allegro/` were trained without them, and the motors need about 20
+    /// `solver_iterations` (docs/allegro.md "Force limits").
     pub servo_force_limits: bool,
 }
 
@@ -746,16 +748,16 @@ impl Scene {
                 (self.dofs[j], kp, clipped[a], vel, self.motor_damping[a])
             })
             .collect();
-        let leads = self.actuator_lead.clone();
-        let mb = self.mb_mut();
-        for (a, (d, kp, target, vel, motor)) in targets.into_iter().enumerate() {
+        let leads = &self.actuator_lead;
+        let mb = self.state.multibody_joints.get_multibody_mut(self.multibody).unwrap();
+        for (lead, (d, kp, target, vel, motor)) in leads.iter().zip(targets) {
             let joint = &mut mb.link_mut(d.link).unwrap().joint;
             match motor {
                 // Drive force kp (target - q) + c (vel - qdot), clipped at the limit by the solver.
                 Some(c) => {
                     joint.data.set_motor(motor_axis(d.axis), target as Real, vel as Real, kp as Real, c as Real);
                 }
-                None => joint.set_spring(d.axis, kp as Real, (target + leads[a] * vel) as Real),
+                None => joint.set_spring(d.axis, kp as Real, (target + lead * vel) as Real),
             }
         }
         self.state.ctrl = clipped;
