@@ -648,7 +648,11 @@ impl ImitationTask {
     /// Applies an action for one control step.
     pub fn step(&mut self, action: &[f64]) -> Result<StepResult> {
         self.check_action(action)?;
-        let reference = self.reference_ctrl(self.state.t);
+        // The absolute mode does not use the reference.
+        let reference = match self.config.action_mode {
+            ActionMode::Absolute => Vec::new(),
+            _ => self.reference_ctrl(self.state.t),
+        };
         let ctrl = self.ctrl_for_action(action, &reference)?;
         let velocity = self.ctrl_velocity_for(&ctrl, &reference);
         self.scene.set_ctrl_with_velocity(&ctrl, &velocity)?;
