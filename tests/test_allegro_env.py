@@ -118,6 +118,53 @@ def test_zero_residual_replay_follows_the_reference_but_pushes_the_object(data_d
     assert moved > 0.03 and not infos[-1]["fingertip_contact"].any()
 
 
+@pytest.mark.parametrize("obj", ["tomato_soup_can", "mustard_bottle"])
+def test_approach_open_zero_residual_replay_lifts_in_train_mode(data_dir, obj):
+    """``approach_open=0.35`` opens the relative actions' finger base during the approach, so the
+    zero action stays within the 5 cm pre-grasp check (train mode goes on) and then grasps.
+    Measured (stage 0, seed 0): the can / mustard run all 60 steps, lift 13.0 / 10.9 cm, E_o 2.0 /
+    2.0 cm; without it the episodes end at step 17 / 20 with no lift."""
+    kw = dict(object=obj, mode="train", stage=0, action_mode="relative", residual_scale=0.3, residual_finger_scale=0.75,
+              hand_init="reference", tail_ease_steps=8, sim={"timestep": 0.005, "substeps": 10},
+              reward={"variant": "sapien", "use_pregrasp_hand_reward": False})
+    for b, steps_min in ((0.35, 60), (0.0, 0)):
+        env = allegro(data_dir, approach_open=b, **kw)
+        env.reset(seed=0)
+        for t in range(60):
+            _, _, terminated, truncated, info = env.step(np.zeros(22))
+            if terminated or truncated:
+                break
+        m = env.unwrapped.metrics()
+        if b:
+            assert t + 1 == 60 and info["pregrasp_success"], (t, info)
+            assert m["max_lift"] > 0.08 and m["SR10"] == 1.0 and m["E_o"] < 0.03, m
+        else:
+            assert t + 1 < 30 and m["max_lift"] < 0.03, (t, m)
+
+
+@pytest.mark.parametrize("hand", ["allegro", "adroit"])
+def test_approach_open_shifts_only_the_approach_fingers(data_dir, hand):
+    """``approach_open`` moves the reference servo targets (what the relative actions add to and
+    what ``reference_actions()`` replays) on the finger joints only, and only until 3 steps after
+    the pre-grasp: the absolute replay actions with and without it differ nowhere else."""
+    kw = dict(mode="test", stage=0, hand=hand, data_dir=data_dir, object="mustard_bottle",
+              action_mode="joint" if hand == "allegro" else "absolute")
+    env = gym.make(ENV_ID, approach_open=0.5, **kw).unwrapped
+    env.reset(seed=0)
+    p = len(env.episode_reference()["pre_qpos"])
+    base = gym.make(ENV_ID, **kw).unwrapped
+    base.reset(seed=0)
+    d = env.reference_actions() - base.reference_actions()
+    first = 6 if hand == "allegro" else 8  # after the arm / the wrist
+    np.testing.assert_allclose(d[:, :first], 0.0, atol=1e-9)
+    np.testing.assert_allclose(d[p + 3:], 0.0, atol=1e-9)
+    assert np.abs(d[: p + 3, first:]).max() > 0.05
+    # Relative actions are zero on their own (opened) base.
+    rel = gym.make(ENV_ID, approach_open=0.5, **{**kw, "action_mode": "relative" if hand == "allegro" else "residual"})
+    rel.reset(seed=0)
+    np.testing.assert_allclose(rel.unwrapped.reference_actions(), 0.0, atol=1e-9)
+
+
 def test_rewards_finite_and_sapien_penalties_negative(data_dir):
     rng = np.random.default_rng(1)
     for variant in ("mujoco", "sapien"):
@@ -187,6 +234,10 @@ def test_errors(data_dir):
         allegro(data_dir, reward={"variant": "physx"})
     with pytest.raises(FileNotFoundError, match="trajectory"):
         allegro(data_dir, trajectory="/nonexistent/file.npz")
+    with pytest.raises(ValueError, match="approach_open"):
+        allegro(data_dir, approach_open=1.5)
+    with pytest.raises(ValueError, match="approach_open"):  # the Rust check, past the Python one
+        _vividex.TaskEnv(data_dir=str(data_dir), hand="allegro", action_mode="twist", task_options={"approach_open": -0.1})
 
 
 def test_render_draws_the_sapien_table(data_dir):

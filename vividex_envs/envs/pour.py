@@ -153,6 +153,7 @@ class PourEnv(_ContainerTaskEnv):
         particle_count: int | None = None,
         particle_radius: float | None = None,
         tail_ease_steps: int = 0,
+        approach_open: float = 0.0,
     ) -> None:
         opts = {k: v for k, v in (("particle_count", particle_count), ("particle_radius", particle_radius))
                 if v is not None}
@@ -161,7 +162,7 @@ class PourEnv(_ContainerTaskEnv):
             action_mode=action_mode, residual_scale=residual_scale, residual_finger_scale=residual_finger_scale,
             grasp_squeeze=grasp_squeeze, reward=reward, sim=sim, render_mode=render_mode, hand_init=hand_init,
             obs_mode=obs_mode, point_cloud=point_cloud, render_camera=render_camera, render_size=render_size,
-            hand=hand, tail_ease_steps=tail_ease_steps,
+            hand=hand, tail_ease_steps=tail_ease_steps, approach_open=approach_open,
         )
 
 

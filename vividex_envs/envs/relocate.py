@@ -98,6 +98,16 @@ def with_tail_ease(task_options: dict[str, Any] | None, tail_ease_steps: Any) ->
     return {**(task_options or {}), "tail_ease_steps": int(tail_ease_steps)}
 
 
+def with_approach_open(task_options: dict[str, Any] | None, approach_open: Any) -> dict[str, Any] | None:
+    """``task_options`` with ``approach_open`` added (checked: a number in [0, 1]); 0 adds nothing."""
+    if isinstance(approach_open, bool) or not isinstance(approach_open, (int, float, np.integer, np.floating)) \
+            or not 0.0 <= float(approach_open) <= 1.0:
+        raise ValueError(f"approach_open must be a number in [0, 1], got {approach_open!r}")
+    if float(approach_open) == 0.0:
+        return task_options
+    return {**(task_options or {}), "approach_open": float(approach_open)}
+
+
 def env_kwargs(
     object: str | None,
     trajectory: str | os.PathLike | None,
@@ -263,6 +273,7 @@ class RelocateEnv(gym.Env):
     | `residual_finger_scale` | 0.75 | bound of finger residuals, fraction of each half range |
     | `hand_init` | `"zero"` | where the hand starts: `"zero"` (all joints 0, upstream) or `"reference"` (the first frame of the episode's pre-grasp window, ours: the root servos then follow the reference instead of jumping to it) |
     | `grasp_squeeze` | 0.0 | rad added to the reference's finger targets (`*J2`, `THJ3`, `-THJ0`) from the end of the pre-grasp on: the retargeted reference barely presses on the object (docs/physics.md) |
+    | `approach_open` | 0.0 | blend b in [0, 1] of the reference's finger targets towards the open hand until 3 steps after the pre-grasp, in the reference servo targets: the base of the `relative` / `residual` actions and what `reference_actions()` replays (target = (1 - b) q_ref + b q_open; rewards still use the reference). 0 = upstream. Ours: the retargeted fingers close before the palm arrives and push the object away; 0.35 lets the zero-residual replay lift the tomato soup can (docs/allegro.md) |
     | `tail_ease_steps` | 0 | frames over which the reference tail slows to rest at the goal (0 = upstream: 2 cm per step up to the goal, then a dead stop, which the kp 175 root servos overshoot by 5-8 cm; docs/results.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
     | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, `contact_frequency`, `contact_damping_ratio`, `allowed_linear_error`, `coulomb_friction`, `pgs_iterations`, `drive_velocity_targets`, `servo_force_limits` (the Allegro drives' force limits, arm 500 / fingers 10 Nm; off by default, needs about 20 `solver_iterations`, docs/allegro.md) |
@@ -415,6 +426,7 @@ class RelocateEnv(gym.Env):
         render_size: tuple[int, int] = (480, 480),
         hand: str = "adroit",
         tail_ease_steps: int = 0,
+        approach_open: float = 0.0,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -424,7 +436,8 @@ class RelocateEnv(gym.Env):
         self._render = {"camera": render_camera, "width": int(render_size[0]), "height": int(render_size[1])}
         self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,
                                   residual_finger_scale, grasp_squeeze, hand_init, task=self.TASK,
-                                  task_options=with_tail_ease(getattr(self, "_task_options", None), tail_ease_steps),
+                                  task_options=with_approach_open(with_tail_ease(getattr(self, "_task_options", None),
+                                                                               tail_ease_steps), approach_open),
                                   hand=hand)
         self._vision = {"obs_mode": obs_mode, "point_cloud": point_cloud}
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0, **self._vision)
@@ -516,6 +529,7 @@ class RelocateEnv(gym.Env):
             residual_finger_scale=k["residual_finger_scale"], grasp_squeeze=k["grasp_squeeze"],
             reward=k["reward"], sim=k["sim"], hand_init=k.get("hand_init", "zero"), hand=k.get("hand", "adroit"),
             tail_ease_steps=(k.get("task_options") or {}).get("tail_ease_steps", 0),
+            approach_open=(k.get("task_options") or {}).get("approach_open", 0.0),
             render_mode=state.get("render_mode"),
             render_camera=state.get("render", {}).get("camera"),
             render_size=(state.get("render", {}).get("width", 480), state.get("render", {}).get("height", 480)),

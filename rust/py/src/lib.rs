@@ -143,7 +143,7 @@ fn make_spec(
     Ok(spec)
 }
 
-/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`); `None` values mean the default.
+/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`); `None` values mean the default.
 fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
     let mut o = TaskOptions::default();
     for (k, v) in d.iter() {
@@ -152,7 +152,8 @@ fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
             "particle_count" => o.particle_count = v.extract()?,
             "particle_radius" => o.particle_radius = v.extract()?,
             "tail_ease_steps" => o.tail_ease_steps = v.extract()?,
-            other => return Err(to_py(VividexError::unknown("task option", other, &["particle_count", "particle_radius", "tail_ease_steps"]))),
+            "approach_open" => o.approach_open = v.extract()?,
+            other => return Err(to_py(VividexError::unknown("task option", other, &["particle_count", "particle_radius", "tail_ease_steps", "approach_open"]))),
         }
     }
     Ok(o)

@@ -161,6 +161,7 @@ fn task_config(spec: &EnvSpec, kind: TaskKind, mut params: TaskParams, hand: Han
         action_mode: spec.action_mode,
         sim: spec.sim.clone(),
         grasp_squeeze: spec.grasp_squeeze,
+        approach_open: spec.task_options.approach_open.unwrap_or(0.0),
         hand_init: spec.hand_init,
         hand,
     }

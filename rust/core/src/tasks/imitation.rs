@@ -116,11 +116,23 @@ pub struct TaskConfig {
     /// Extra flexion (rad) added to the reference's finger targets during manipulation
     /// ([`super::params::SQUEEZE_JOINTS`]); 0 = the reference as retargeted (upstream).
     pub grasp_squeeze: f64,
+    /// Blend b in [0, 1] of the reference's finger targets towards the open hand (finger joints
+    /// at 0, clipped into their limits) from the start of the episode until
+    /// [`APPROACH_OPEN_EXTRA_STEPS`] steps after the pre-grasp: target = (1 - b) q_ref + b q_open.
+    /// Ours: the retargeted fingers close around the object before the palm arrives and push it
+    /// away (docs/allegro.md); 0 = the reference as retargeted (upstream). It moves the reference servo
+    /// targets (the base of the relative actions, what `reference_actions` replays); rewards still
+    /// compare with the reference itself.
+    pub approach_open: f64,
     /// Where the hand starts an episode.
     pub hand_init: HandInit,
     /// The robot: the Adroit hand ([MJ]) or the UR5 + Allegro ([SP]).
     pub hand: Hand,
 }
+
+/// Steps after the end of the pre-grasp during which `approach_open` still opens the fingers (ours:
+/// the open-hand replay of docs/allegro.md closes the hand 3 steps after the pre-grasp).
+pub const APPROACH_OPEN_EXTRA_STEPS: usize = 3;
 
 /// Initial hand configuration at reset.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -453,6 +465,21 @@ impl ImitationTask {
     /// Servo targets that replay the reference at episode step `t` (before the step).
     pub fn reference_ctrl(&self, t: usize) -> Vec<f64> {
         let q = self.reference_qpos(t);
+        if self.config.approach_open != 0.0 && t < self.episode.pregrasp_steps() + APPROACH_OPEN_EXTRA_STEPS {
+            let b = self.config.approach_open;
+            // The finger joints: after the wrist (Adroit) or the arm (Allegro).
+            let first = match self.config.hand {
+                Hand::Adroit => self.scene.robot.joint_index("WRJ0").map_or(8, |i| i + 1),
+                Hand::Allegro => ur5_allegro::ARM_DOF,
+            };
+            let limits = self.scene.robot.joint_limits();
+            let mut q = q.clone();
+            for (i, qi) in q.iter_mut().enumerate().skip(first) {
+                let open = 0.0f64.clamp(limits[i].0, limits[i].1);
+                *qi = (1.0 - b) * *qi + b * open;
+            }
+            return self.scene.ctrl_for_qpos(&q);
+        }
         if self.config.grasp_squeeze != 0.0 && t + 1 >= self.episode.pregrasp_steps() {
             let mut q = q.clone();
             let joints: &[(&str, f64)] = match self.config.hand {

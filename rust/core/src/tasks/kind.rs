@@ -29,6 +29,9 @@ pub struct TaskOptions {
     /// All tasks: frames over which the reference tail slows to rest at the goal
     /// (`TailParams::ease_steps`; None = 0, upstream).
     pub tail_ease_steps: Option<usize>,
+    /// All tasks: blend in [0, 1] of the reference's finger targets towards the open hand during
+    /// the approach (`TaskConfig::approach_open`; None = 0, upstream).
+    pub approach_open: Option<f64>,
 }
 
 /// Largest `tail_ease_steps` accepted (a 60-step relocate episode).
@@ -41,6 +44,11 @@ impl TaskKind {
         if let Some(e) = options.tail_ease_steps {
             if e > MAX_TAIL_EASE_STEPS {
                 return Err(VividexError::Value(format!("tail_ease_steps must lie in [0, {MAX_TAIL_EASE_STEPS}], got {e}")));
+            }
+        }
+        if let Some(b) = options.approach_open {
+            if !(0.0..=1.0).contains(&b) {
+                return Err(VividexError::Value(format!("approach_open must lie in [0, 1], got {b}")));
             }
         }
         let kind = match name {
