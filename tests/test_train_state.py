@@ -191,3 +191,41 @@ def test_cli_fine_tune_flags_reach_train(tmp_path, capsys):
     assert main(["train-state", "--steps", "64", "--out", str(tmp_path / "b"),
                  "--preset-overrides", '{"n_envs": 0}']) == 2
     assert "n_envs" in capsys.readouterr().err
+
+
+_SIGTERM_RUN = """
+import sys
+from vividex_envs.rl.presets import get_preset
+from vividex_envs.rl.train_state import train
+p = get_preset("fast", n_envs=2, num_threads=1, n_steps=32, batch_size=32, n_epochs=1, eval_every=10**9,
+               eval_episodes=1, checkpoint_every=10**9, curriculum_every=10**9, curriculum_episodes=1,
+               normalization_steps=16)
+print("started", flush=True)
+train(p, total_steps=10**7, out_dir=sys.argv[1], seed=0, data_dir=None, progress=False, verbose=True)
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_kill_stops_a_background_run_and_saves_last_zip(tmp_path, sig):
+    """``kill`` (SIGTERM) and ``kill -INT`` on a run started the way a shell starts a background job
+    (SIGINT ignored) stop it like Ctrl-C: last.zip and summary.json are written."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-c", _SIGTERM_RUN, str(out)], stdout=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    assert proc.stdout.readline().strip() == "started"
+    deadline = time.time() + 120
+    while not (out / "config.json").is_file() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(3.0)  # inside model.learn
+    proc.send_signal(getattr(signal, sig))
+    rest, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, rest
+    assert "interrupted at step" in rest
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] and 0 < summary["num_timesteps"] < 10**7
+    assert (out / "last.zip").is_file()

@@ -30,11 +30,14 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
 import platform
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -98,6 +101,28 @@ def _normalise_trajectory(trajectory: str | os.PathLike | None) -> str | None:
     if p.is_file():
         return str(p.resolve())
     return t
+
+
+@contextlib.contextmanager
+def _stop_signals_interrupt():
+    """While training, SIGTERM and SIGINT raise KeyboardInterrupt, so ``kill <pid>`` stops a run as
+    Ctrl-C does (last.zip saved). A shell starts its background jobs with SIGINT ignored, which
+    Python keeps: without this, ``kill -INT`` on a ``nohup ... &`` run does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+    old = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+    for s in old:
+        signal.signal(s, stop)
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def initial_action_mean(data_dir: str | os.PathLike | None, sim: dict[str, Any] | None = None,
@@ -742,8 +767,9 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
     t0 = time.perf_counter()
     if remaining > 0:
         try:
-            model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=not resuming,
-                        tb_log_name="PPO", progress_bar=bool(progress) and _progress_available())
+            with _stop_signals_interrupt():
+                model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=not resuming,
+                            tb_log_name="PPO", progress_bar=bool(progress) and _progress_available())
         except KeyboardInterrupt:
             interrupted = True
             if verbose:
