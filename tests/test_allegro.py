@@ -62,6 +62,41 @@ def test_unknown_hand_and_missing_data_are_clear_errors(data_dir):
         _vividex.Simulator(hand="allegro")
 
 
+def _swing_the_arm_down(data_dir, arm_collisions, object_xy=None):
+    """Swings the UR5 shoulder lift 2 rad in 2 s (the elbow sweeps down behind the base through
+    z = 0); returns the elbow's lowest z and how far the sugar box (placed at ``object_xy``) moved."""
+    sim = _vividex.Simulator(object="004_sugar_box", data_dir=str(data_dir), hand="allegro",
+                             sim={"arm_collisions": arm_collisions})
+    ranges = np.array(sim.joint_ranges)
+    q0 = np.clip(np.concatenate([np.deg2rad([89, -116, 147, -31, 89, 90]), np.zeros(16)]), ranges[:, 0], ranges[:, 1])
+    sim.set_qpos(q0)
+    if object_xy is not None:
+        sim.set_object_pose(np.array([*object_xy, sim.object_origin_height]), np.array([1.0, 0, 0, 0]))
+    start = sim.object_pose()[0].copy()
+    lowest = np.inf
+    for k in range(1, 41):
+        target = q0.copy()
+        target[1] -= 0.05 * k
+        sim.set_ctrl(sim.ctrl_for_qpos(target))
+        sim.step(1)
+        lowest = min(lowest, sim.body_position("right_forearm_link")[2])
+    return lowest, float(np.linalg.norm(sim.object_pose()[0] - start))
+
+
+def test_arm_collisions_push_objects_and_optionally_rest_on_the_table(data_dir):
+    """The UR5 links collide through convex hulls of the URDF's collision meshes. With the
+    default ``sim={"arm_collisions": "objects"}`` the forearm knocks a box out of its way and
+    passes through the table; ``"all"`` rests it on the table; ``"off"`` is the hand-only robot."""
+    box_moved = {m: _swing_the_arm_down(data_dir, m, object_xy=(0.76, -0.46))[1] for m in ("off", "objects")}
+    assert box_moved["objects"] > 0.5, box_moved
+    assert box_moved["off"] < 0.05, box_moved
+    elbow_z = {m: _swing_the_arm_down(data_dir, m)[0] for m in ("objects", "all")}
+    assert elbow_z["all"] > 0.03, elbow_z
+    assert elbow_z["objects"] < -0.1, elbow_z
+    with pytest.raises(_vividex.UnknownNameError, match="arm_collisions"):
+        _vividex.Simulator(data_dir=str(data_dir), hand="allegro", sim={"arm_collisions": "table"})
+
+
 def test_force_limits_cap_the_squeeze(data_dir):
     """``sim={"servo_force_limits": True}`` (spec section 3: fingers 10 Nm) caps how hard a
     squeezed grasp presses: the fingers sink less deep into the bottle, and the grasp still lifts."""

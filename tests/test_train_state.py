@@ -229,3 +229,32 @@ def test_kill_stops_a_background_run_and_saves_last_zip(tmp_path, sig):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] and 0 < summary["num_timesteps"] < 10**7
     assert (out / "last.zip").is_file()
+
+
+def test_an_interrupted_checkpoint_write_keeps_the_previous_checkpoint(tmp_path):
+    """save_policy writes through a temporary file: a stop (KeyboardInterrupt from the SIGTERM /
+    SIGINT handler) in the middle of model.save leaves the previous last.zip and its json whole."""
+    from vividex_envs.rl.train_state import _RunState
+
+    class Model:
+        num_timesteps = 100
+
+        def __init__(self, payload: bytes, fail: bool):
+            self.payload, self.fail = payload, fail
+
+        def save(self, path):
+            with open(path, "wb") as f:
+                f.write(self.payload[: len(self.payload) // 2])
+                if self.fail:
+                    raise KeyboardInterrupt
+                f.write(self.payload[len(self.payload) // 2:])
+
+    state = _RunState(tmp_path, stage=1, meta={"env_kwargs": {}})
+    last = tmp_path / "last.zip"
+    state.save_policy(Model(b"first checkpoint", fail=False), last)
+    assert last.read_bytes() == b"first checkpoint"
+    with pytest.raises(KeyboardInterrupt):
+        state.save_policy(Model(b"second checkpoint", fail=True), last)
+    assert last.read_bytes() == b"first checkpoint"
+    assert json.loads(last.with_suffix(".json").read_text())["num_timesteps"] == 100
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["last.json", "last.zip"]

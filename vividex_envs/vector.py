@@ -16,7 +16,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from vividex_envs import _vividex
-from vividex_envs.envs.relocate import env_kwargs, observation_space_for, with_approach_open, with_tail_ease
+from vividex_envs.envs.relocate import env_kwargs, observation_space_for, with_common_task_options
 
 _METRIC_KEYS = ("SR10", "SR5", "SR3", "E_o", "E_h", "SR_o", "SR_h", "max_lift")
 
@@ -57,8 +57,7 @@ def _task_options(kwargs: dict[str, Any]) -> dict[str, Any] | None:
     """Pops the task options (pour: ``particle_count``, ``particle_radius``; all: ``tail_ease_steps``,
     ``approach_open``) from ``kwargs``."""
     opts = {k: kwargs.pop(k) for k in ("particle_count", "particle_radius") if k in kwargs}
-    return with_approach_open(with_tail_ease(opts or None, kwargs.pop("tail_ease_steps", 0)),
-                              kwargs.pop("approach_open", 0.0))
+    return with_common_task_options(opts or None, kwargs.pop("tail_ease_steps", 0), kwargs.pop("approach_open", 0.0))
 
 
 class RelocateVectorEnv(VectorEnv):

@@ -88,24 +88,22 @@ def observation_slices(hand: str = "adroit") -> dict[str, slice]:
     return out
 
 
-def with_tail_ease(task_options: dict[str, Any] | None, tail_ease_steps: Any) -> dict[str, Any] | None:
-    """``task_options`` with ``tail_ease_steps`` added (checked: an int in [0, 30]); 0 adds nothing."""
+def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_steps: Any = 0,
+                             approach_open: Any = 0.0) -> dict[str, Any] | None:
+    """``task_options`` with the options every task takes added: ``tail_ease_steps`` (checked: an
+    int in [0, 30]) and ``approach_open`` (checked: a number in [0, 1]); a 0 adds nothing."""
     if isinstance(tail_ease_steps, bool) or not isinstance(tail_ease_steps, (int, np.integer)) \
             or not 0 <= int(tail_ease_steps) <= 30:
         raise ValueError(f"tail_ease_steps must be an int in [0, 30], got {tail_ease_steps!r}")
-    if int(tail_ease_steps) == 0:
-        return task_options
-    return {**(task_options or {}), "tail_ease_steps": int(tail_ease_steps)}
-
-
-def with_approach_open(task_options: dict[str, Any] | None, approach_open: Any) -> dict[str, Any] | None:
-    """``task_options`` with ``approach_open`` added (checked: a number in [0, 1]); 0 adds nothing."""
     if isinstance(approach_open, bool) or not isinstance(approach_open, (int, float, np.integer, np.floating)) \
             or not 0.0 <= float(approach_open) <= 1.0:
         raise ValueError(f"approach_open must be a number in [0, 1], got {approach_open!r}")
-    if float(approach_open) == 0.0:
-        return task_options
-    return {**(task_options or {}), "approach_open": float(approach_open)}
+    extra = {}
+    if int(tail_ease_steps) != 0:
+        extra["tail_ease_steps"] = int(tail_ease_steps)
+    if float(approach_open) != 0.0:
+        extra["approach_open"] = float(approach_open)
+    return {**(task_options or {}), **extra} if extra else task_options
 
 
 def env_kwargs(
@@ -276,7 +274,7 @@ class RelocateEnv(gym.Env):
     | `approach_open` | 0.0 | blend b in [0, 1] of the reference's finger targets towards the open hand until 3 steps after the pre-grasp, in the reference servo targets: the base of the `relative` / `residual` actions and what `reference_actions()` replays (target = (1 - b) q_ref + b q_open; rewards still use the reference). 0 = upstream. Ours: the retargeted fingers close before the palm arrives and push the object away; 0.35 lets the zero-residual replay lift the tomato soup can (docs/allegro.md) |
     | `tail_ease_steps` | 0 | frames over which the reference tail slows to rest at the goal (0 = upstream: 2 cm per step up to the goal, then a dead stop, which the kp 175 root servos overshoot by 5-8 cm; docs/results.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
-    | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, `contact_frequency`, `contact_damping_ratio`, `allowed_linear_error`, `coulomb_friction`, `pgs_iterations`, `drive_velocity_targets`, `servo_force_limits` (the Allegro drives' force limits, arm 500 / fingers 10 Nm; off by default, needs about 20 `solver_iterations`, docs/allegro.md) |
+    | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, `contact_frequency`, `contact_damping_ratio`, `allowed_linear_error`, `coulomb_friction`, `pgs_iterations`, `drive_velocity_targets`, `servo_force_limits` (the Allegro drives' force limits, arm 500 / fingers 10 Nm; off by default, needs about 20 `solver_iterations`, docs/allegro.md), `arm_collisions` (UR5 arm hulls: `"objects"` (default: they collide with the object, not the table), `"all"` (the table too), `"off"`; docs/allegro.md "Arm colliders") |
     | `obs_mode` | `"state"` | `"state"` (the table above), `"pointcloud"` or `"state+pointcloud"` (Dict observations, see Point-cloud observations) |
     | `point_cloud` | upstream | dict of point-cloud options (see Point-cloud observations) |
     | `render_mode` | `None` | `None` or `"rgb_array"`: `render()` returns an (H, W, 3) uint8 image |
@@ -436,8 +434,8 @@ class RelocateEnv(gym.Env):
         self._render = {"camera": render_camera, "width": int(render_size[0]), "height": int(render_size[1])}
         self._kwargs = env_kwargs(object, trajectory, data_dir, mode, stage, action_mode, residual_scale, reward, sim,
                                   residual_finger_scale, grasp_squeeze, hand_init, task=self.TASK,
-                                  task_options=with_approach_open(with_tail_ease(getattr(self, "_task_options", None),
-                                                                               tail_ease_steps), approach_open),
+                                  task_options=with_common_task_options(getattr(self, "_task_options", None),
+                                                                        tail_ease_steps, approach_open),
                                   hand=hand)
         self._vision = {"obs_mode": obs_mode, "point_cloud": point_cloud}
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0, **self._vision)

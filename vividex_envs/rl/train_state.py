@@ -214,10 +214,20 @@ class _RunState:
         self.evals = 0
 
     def save_policy(self, model, path: Path, extra: dict[str, Any] | None = None) -> None:
+        """Writes ``path`` and its json atomically (temporary file, then rename): a stop or a
+        kill during the write leaves the previous file whole."""
         path.parent.mkdir(parents=True, exist_ok=True)
-        model.save(str(path))
+        tmp = path.with_name(f".{path.stem}.partial.zip")
+        try:
+            model.save(str(tmp))
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
         side = {**self.meta, "stage": self.stage, "num_timesteps": int(model.num_timesteps), **(extra or {})}
-        sidecar_path(path).write_text(json.dumps(side, indent=2, default=str) + "\n")
+        side_path = sidecar_path(path)
+        side_tmp = side_path.with_name(f".{side_path.name}.partial")
+        side_tmp.write_text(json.dumps(side, indent=2, default=str) + "\n")
+        os.replace(side_tmp, side_path)
 
 
 def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | None, eval_every: int,

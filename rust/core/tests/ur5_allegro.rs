@@ -32,9 +32,9 @@ fn arm_robot_has_22_driven_joints_and_fixed_base() {
     let (lo, hi) = robot.joint_limits()[18];
     assert!((lo - 0.463).abs() < 1e-9 && (hi - 1.396).abs() < 1e-9, "{lo} {hi}");
     assert_eq!(robot.base.translation.vector.as_slice(), &ur5_allegro::BASE_POSITION[..]);
-    // Only the hand's primitives collide: palm box, 16 link boxes, 4 tip spheres.
+    // The hand's primitives (palm box, 16 link boxes, 4 tip spheres) and the arm's hulls collide.
     let n: usize = robot.bodies.iter().map(|b| b.geoms.len()).sum();
-    assert_eq!(n, 21);
+    assert_eq!(n, 21 + ur5_allegro::ARM_HULLS);
 }
 
 #[test]
@@ -377,4 +377,111 @@ fn force_limited_drives_cap_the_servo_force_and_keep_tracking() {
     assert!(free < 0.01 && capped < 0.01, "lag with velocity targets: {free} / {capped} rad");
     let without = lag(SimConfig::sapien(), false);
     assert!(without > 0.02, "without the velocity target the servo lags c / kp x speed, got {without} rad");
+}
+
+/// Lowest world z of the arm's convex hulls (the fixed base, which sits on the table, excluded).
+fn lowest_arm_point(robot: &vividex_core::model::robot::Robot, scene: &vividex_core::sim::Scene) -> (f64, String) {
+    use rapier3d::na::{Isometry3, Translation3};
+    use vividex_core::model::mjcf::GeomShape;
+    let mut lowest = (f64::INFINITY, String::new());
+    for (bi, b) in robot.bodies.iter().enumerate().filter(|(_, b)| b.name != "right_base_link_inertia") {
+        for g in &b.geoms {
+            if let GeomShape::Convex { points, .. } = &g.shape {
+                let iso = scene.body_pose(bi) * Isometry3::from_parts(Translation3::from(g.pos), g.quat);
+                for p in points.iter() {
+                    let z = (iso * p).z;
+                    if z < lowest.0 {
+                        lowest = (z, b.name.clone());
+                    }
+                }
+            }
+        }
+    }
+    lowest
+}
+
+/// The URDF's mesh scale (only the attachment pieces are in mm).
+fn scale_of(mesh: &str) -> rapier3d::na::Vector3<f64> {
+    let s = if mesh.starts_with("support_meshes") { 0.001 } else { 1.0 };
+    rapier3d::na::Vector3::new(s, s, s)
+}
+
+#[test]
+fn arm_collision_meshes_become_small_convex_hulls() {
+    use vividex_core::model::mjcf::GeomShape;
+    let Some(dir) = data_dir() else { return };
+    let robot = ur5_allegro::load(Some(&dir)).unwrap();
+    let mut hulls = vec![];
+    let mut worst_gap = 0.0f64;
+    for b in &robot.bodies {
+        for g in &b.geoms {
+            assert!(!matches!(g.shape, GeomShape::Mesh { .. }), "{}: a collision mesh was kept as a mesh", b.name);
+            if let GeomShape::Convex { name, points } = &g.shape {
+                assert!(g.collides());
+                assert!((4..=ur5_allegro::HULL_MAX_VERTICES).contains(&points.len()), "{}: hull of {} vertices", b.name, points.len());
+                // The thinned hull is within 1 cm of the full hull: for convex sets the Hausdorff
+                // distance is the largest gap of their support functions over unit directions.
+                let mesh = vividex_core::model::objects::read_stl_points(&dir.join("robots/ur5_allegro").join(name), scale_of(name)).unwrap();
+                let full = ur5_allegro::convex_hull_vertices(&mesh, usize::MAX).unwrap();
+                let support = |pts: &[rapier3d::na::Point3<f64>], d: &rapier3d::na::Vector3<f64>| pts.iter().map(|p| p.coords.dot(d)).fold(f64::NEG_INFINITY, f64::max);
+                let n = 2000;
+                let gap = (0..n)
+                    .map(|k| {
+                        // Fibonacci sphere directions
+                        let z = 1.0 - (2.0 * k as f64 + 1.0) / n as f64;
+                        let (r, phi) = ((1.0 - z * z).sqrt(), k as f64 * 2.399963229728653);
+                        let d = rapier3d::na::Vector3::new(r * phi.cos(), r * phi.sin(), z);
+                        support(&full, &d) - support(points, &d)
+                    })
+                    .fold(0.0, f64::max);
+                println!("{name}: {} of {} vertices, gap {:.1} mm", points.len(), full.len(), gap * 1e3);
+                assert!(gap < 0.01, "{name}: the thinned hull is {gap} m inside the full hull");
+                worst_gap = worst_gap.max(gap);
+                hulls.push(b.name.as_str());
+            }
+        }
+    }
+    assert_eq!(hulls.len(), ur5_allegro::ARM_HULLS);
+    println!("thinned hulls: worst gap to the full hull {:.2} mm", 1e3 * worst_gap);
+    for link in ["right_shoulder_link", "right_upper_arm_link", "right_forearm_link", "right_wrist_1_link", "right_wrist_2_link", "right_wrist_3_link", "right_ft300_sensor", "right_gripper_ur5_attachment"] {
+        assert!(hulls.contains(&link), "{link} has no hull");
+    }
+}
+
+#[test]
+fn arm_hulls_stop_the_arm_at_the_table() {
+    // Swing the shoulder lift (joint 1) or the elbow (joint 2) 2 rad towards the table in 2 s:
+    // with `ArmCollisions::All` the upper arm / wrist 2 rests on the table top (z = 0, rapier's
+    // soft contact lets it in by a few mm); with the default (`Objects`: the arm collides with
+    // objects only) it sweeps through the table.
+    use std::sync::Arc;
+    use vividex_core::sim::{ArmCollisions, Scene, SimConfig};
+    let Some(dir) = data_dir() else { return };
+    let robot = Arc::new(ur5_allegro::load(Some(&dir)).unwrap());
+    let q0 = ur5_allegro::initial_qpos(&robot);
+    assert_eq!(SimConfig::sapien().arm_collisions, ArmCollisions::Objects);
+    let sweep = |joint: usize, sign: f64, arm_collisions: ArmCollisions| {
+        let mut scene = Scene::new(robot.clone(), None, SimConfig { arm_collisions, ..SimConfig::sapien() }).unwrap();
+        scene.set_qpos(&q0).unwrap();
+        let mut lowest = (f64::INFINITY, String::new());
+        for k in 1..=40 {
+            let mut target = q0.clone();
+            target[joint] += sign * 0.05 * k as f64;
+            scene.set_ctrl(&scene.ctrl_for_qpos(&target)).unwrap();
+            scene.step();
+            let low = lowest_arm_point(&robot, &scene);
+            if low.0 < lowest.0 {
+                lowest = low;
+            }
+        }
+        assert!(scene.is_finite());
+        lowest
+    };
+    for (joint, sign, link) in [(1, -1.0, "right_upper_arm_link"), (2, 1.0, "right_wrist_2_link")] {
+        let (with, link_with) = sweep(joint, sign, ArmCollisions::All);
+        let (without, link_without) = sweep(joint, sign, ArmCollisions::Objects);
+        assert!(with > -0.005, "joint {joint}: {link_with} went {with} m into the table");
+        assert!(without < -0.03, "joint {joint}: without table collisions {link_without} only reached {without} m");
+        assert_eq!(link_without, link, "joint {joint}");
+    }
 }

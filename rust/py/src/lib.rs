@@ -17,7 +17,7 @@ use vividex_core::model::objects;
 use vividex_core::model::robot::Robot;
 use vividex_core::reference::Trajectory;
 use vividex_core::model::hand::Hand;
-use vividex_core::sim::{Scene, SimConfig, Snapshot};
+use vividex_core::sim::{ArmCollisions, Scene, SimConfig, Snapshot};
 use vividex_core::tasks::builder::{build_assets, load_robot, Assets, EnvSpec};
 use vividex_core::tasks::imitation::{Evaluation, HandInit, ImitationTask, RewardTerms, StepResult};
 use vividex_core::tasks::params::{RewardParams, RewardVariant};
@@ -174,11 +174,12 @@ fn sim_config_from(base: SimConfig, s: &Bound<'_, PyDict>) -> PyResult<SimConfig
             "pgs_iterations" => c.pgs_iterations = v.extract()?,
             "drive_velocity_targets" => c.drive_velocity_targets = v.extract()?,
             "servo_force_limits" => c.servo_force_limits = v.extract()?,
+            "arm_collisions" => c.arm_collisions = ArmCollisions::parse(&v.extract::<String>()?).map_err(to_py)?,
             other => {
                 return Err(to_py(VividexError::unknown(
                     "sim option",
                     other,
-                    &["timestep", "substeps", "solver_iterations", "contact_frequency", "contact_damping_ratio", "allowed_linear_error", "coulomb_friction", "pgs_iterations", "drive_velocity_targets", "servo_force_limits"],
+                    &["timestep", "substeps", "solver_iterations", "contact_frequency", "contact_damping_ratio", "allowed_linear_error", "coulomb_friction", "pgs_iterations", "drive_velocity_targets", "servo_force_limits", "arm_collisions"],
                 )))
             }
         }

@@ -8,9 +8,10 @@
 
 use crate::error::{Result, VividexError};
 use crate::math::{euler_xyz_intrinsic, quat_wxyz};
-use rapier3d::na::{UnitQuaternion, Vector3};
+use rapier3d::na::{Point3, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Kind of a joint.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -44,6 +45,9 @@ pub enum GeomShape {
     Box { half_extents: Vector3<f64> },
     Cylinder { radius: f64, half_length: f64 },
     Mesh { name: String, file: PathBuf, scale: Vector3<f64> },
+    /// Convex polyhedron: the hull of `points` (geom frame), e.g. a collision mesh reduced to its
+    /// hull once at load (the UR5 links, [`crate::model::ur5_allegro`]).
+    Convex { name: String, points: Arc<Vec<Point3<f64>>> },
     Plane,
 }
 

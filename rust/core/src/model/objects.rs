@@ -137,6 +137,7 @@ pub fn load_from_data(data_dir: &Path, id: &str) -> Result<ObjectSpec> {
                 let pts = read_stl_points(file, *scale)?;
                 Piece::Convex { points: pts.iter().map(|p| pose * p).collect() }
             }
+            GeomShape::Convex { points, .. } => Piece::Convex { points: points.iter().map(|p| pose * p).collect() },
             GeomShape::Box { half_extents } => Piece::Cuboid { half: *half_extents, pose },
             GeomShape::Cylinder { radius, half_length } => {
                 Piece::Cylinder { radius: *radius, half_height: *half_length, pose }

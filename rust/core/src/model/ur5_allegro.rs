@@ -12,20 +12,26 @@
 //!   robot reproduces `robot_jpos` (palm, thumb, index, middle, ring tips) to 1e-15 m on every
 //!   frame that is not a retargeted tail waypoint (see `tests/ur5_allegro.rs`).
 //!
-//! Collision shapes: the hand's 21 URDF primitives (palm box, 16 link boxes, 4 tip spheres).
-//! The arm's and the mounting parts' meshes are dropped: in the tasks the arm never reaches the
-//! object and the table, and primitives keep the step cheap.
+//! Collision shapes: the hand's 21 URDF primitives (palm box, 16 link boxes, 4 tip spheres),
+//! and the convex hull of every URDF collision mesh (UR5 base, shoulder, upper arm x 3,
+//! forearm x 3, wrists 1-3, the FT300 sensor, its coupling and the two pieces of the hand's UR5
+//! attachment: [`ARM_HULLS`] geoms, [`GeomShape::Convex`]). The hulls are computed once at load,
+//! thinned to at most [`HULL_MAX_VERTICES`] vertices; `SimConfig::arm_collisions` says what they
+//! collide with (by default the object, not the table: docs/allegro.md "Arm colliders").
 //!
 //! Without the data directory there is no built-in copy (yet): [`load`] says so plainly. The UR5
 //! in this URDF is a calibrated instance (joint origins deviate from the nominal DH table by up to
 //! 3 mm / 5 mrad), so a built-in nominal UR5 would not reproduce the data's kinematics anyway.
 
-use super::mjcf::{BodySpec, JointKind, JointSpec, MjcfModel};
+use super::mjcf::{BodySpec, GeomShape, JointKind, JointSpec, MjcfModel};
+use super::objects::read_stl_points;
 use super::robot::{Actuator, Robot};
 use super::urdf;
 use crate::error::{Result, VividexError};
-use rapier3d::na::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::na::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::prelude::{Real, SharedShape, Vector};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Name of the robot (the retargeter and the tasks look it up by this name).
 pub const ROBOT_NAME: &str = "ur5_allegro";
@@ -155,12 +161,56 @@ pub fn initial_qpos(robot: &Robot) -> Vec<f64> {
     q
 }
 
+/// Number of collision meshes of the URDF that become convex hulls (module docs): 11 UR5
+/// meshes, the FT300 sensor and its coupling, two attachment pieces.
+pub const ARM_HULLS: usize = 15;
+
+/// Most vertices kept per arm hull: the URDF meshes' hulls have 51-577 vertices; the hull of a
+/// farthest-point subset of 64 lies within 5.2 mm of the full hull for the moving links and
+/// 9.5 mm for the fixed base (Hausdorff distance,
+/// `tests/ur5_allegro.rs::arm_collision_meshes_become_small_convex_hulls`), and costs no
+/// measurable step time where the full hulls cost 1.23x (benchmarks/README.md).
+pub const HULL_MAX_VERTICES: usize = 64;
+
+/// The vertices of the convex hull of `points`, at most `max_vertices` of them: the hull's own
+/// vertex set, thinned by farthest-point sampling when it has more.
+pub fn convex_hull_vertices(points: &[Point3<f64>], max_vertices: usize) -> Option<Vec<Point3<f64>>> {
+    let pts: Vec<Vector> = points.iter().map(|p| Vector::new(p.x as Real, p.y as Real, p.z as Real)).collect();
+    let hull = SharedShape::convex_hull(&pts)?;
+    let poly = hull.as_convex_polyhedron()?;
+    let verts: Vec<Point3<f64>> = poly.points().iter().map(|p| Point3::new(p.x as f64, p.y as f64, p.z as f64)).collect();
+    if verts.len() <= max_vertices.max(4) {
+        return Some(verts);
+    }
+    // Farthest-point sampling, from the vertex farthest from the centroid (deterministic).
+    let centroid = verts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / verts.len() as f64;
+    let first = (0..verts.len())
+        .max_by(|&a, &b| (verts[a].coords - centroid).norm().total_cmp(&(verts[b].coords - centroid).norm()))?;
+    let mut dist: Vec<f64> = verts.iter().map(|p| (p - verts[first]).norm()).collect();
+    let mut kept = vec![verts[first]];
+    while kept.len() < max_vertices.max(4) {
+        let next = (0..verts.len()).max_by(|&a, &b| dist[a].total_cmp(&dist[b]))?;
+        kept.push(verts[next]);
+        for (d, p) in dist.iter_mut().zip(&verts) {
+            *d = d.min((p - verts[next]).norm());
+        }
+    }
+    Some(kept)
+}
+
 fn read_model(data_dir: Option<&Path>) -> Result<MjcfModel> {
     let path = urdf_path(data_dir)?;
     let mut model = urdf::load(&path)?;
     for b in model.bodies.iter_mut() {
-        // Keep only primitive collision shapes (module docs).
-        b.geoms.retain(|g| !matches!(g.shape, super::mjcf::GeomShape::Mesh { .. }));
+        // Collision meshes become their convex hulls (module docs).
+        for g in b.geoms.iter_mut() {
+            if let GeomShape::Mesh { name, file, scale } = &g.shape {
+                let pts = read_stl_points(file, *scale)?;
+                let hull = convex_hull_vertices(&pts, HULL_MAX_VERTICES)
+                    .ok_or_else(|| VividexError::format(file, "collision mesh has a degenerate convex hull".into()))?;
+                g.shape = GeomShape::Convex { name: name.clone(), points: Arc::new(hull) };
+            }
+        }
     }
     for name in JPOS_BODIES.iter().chain([ARM_ROOT].iter()) {
         if model.body_index(name).is_none() {

@@ -227,8 +227,10 @@ fn hand_parts(scene: &Scene, which: HandGeometry, cell: f64, mesh_error: f64) ->
             let wanted = match which {
                 // upstream's visual class D_Vizual: meshes in no collision, group 1
                 HandGeometry::Visual => !g.collides() && matches!(g.shape, GeomShape::Mesh { .. }) && g.rgba[3] > 0.0,
-                // the colliding hand geoms (class DC_Hand), as the scene builds them
-                HandGeometry::Collision => g.collides() && g.contype != 0,
+                // the colliding hand geoms (class DC_Hand), as the scene builds them; the UR5
+                // arm's hulls are simulated but not drawn (the point clouds show the object and
+                // the hand, as the visual policies were trained; docs/allegro.md)
+                HandGeometry::Collision => g.collides() && g.contype != 0 && !matches!(g.shape, GeomShape::Convex { .. }),
             };
             if !wanted {
                 continue;

@@ -354,6 +354,13 @@ pub fn tessellate_geom(shape: &GeomShape) -> Result<Option<TriMesh>> {
             ))
         }
         GeomShape::Mesh { file, scale, .. } => read_mesh(file, *scale)?,
+        GeomShape::Convex { points, .. } => {
+            let pts: Vec<rapier3d::prelude::Vector> =
+                points.iter().map(|p| rapier3d::prelude::Vector::new(p.x as f32, p.y as f32, p.z as f32)).collect();
+            let Some(hull) = rapier3d::prelude::SharedShape::convex_hull(&pts) else { return Ok(None) };
+            let (v, i) = hull.as_convex_polyhedron().expect("a convex hull is a polyhedron").to_trimesh();
+            from_parry(v, i)
+        }
         GeomShape::Plane => return Ok(None),
     }))
 }

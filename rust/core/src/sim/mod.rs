@@ -2,4 +2,4 @@
 
 pub mod scene;
 
-pub use scene::{Scene, SimConfig, Snapshot};
+pub use scene::{ArmCollisions, Scene, SimConfig, Snapshot};

@@ -32,6 +32,8 @@ const GROUP_TABLE: Group = Group::GROUP_3;
 const GROUP_PARTICLE: Group = Group::GROUP_4;
 /// Collision group of an object's particle-only lining (see [`Scene::line_object_for_particles`]).
 const GROUP_OBJECT_LINING: Group = Group::GROUP_5;
+/// Collision group of the robot's arm hulls ([`SimConfig::arm_collisions`]).
+const GROUP_ARM: Group = Group::GROUP_6;
 
 /// Radius of the goal marker sphere (m); it is drawn, never simulated.
 pub const MARKER_RADIUS: f64 = 0.02;
@@ -77,6 +79,34 @@ pub struct SimConfig {
     /// policies in `policies/allegro/` were trained without them, and the motors need about 20
     /// `solver_iterations` (docs/allegro.md "Force limits").
     pub servo_force_limits: bool,
+    /// What the robot's convex-hull geoms ([`GeomShape::Convex`]: the UR5 arm links, the force
+    /// sensor and the hand mounting of the UR5 + Allegro; the Adroit hand has none) collide with.
+    pub arm_collisions: ArmCollisions,
+}
+
+/// Collisions of the UR5 arm's hulls (docs/allegro.md "Arm colliders").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ArmCollisions {
+    /// No arm colliders: the hand-only robot.
+    Off,
+    /// The arm collides with the manipulated objects, containers and particles, not the table.
+    /// The default: the retargeted Allegro references put the UR5 wrist up to 13 cm below the
+    /// table top (2-8 cm on the best IK branch), so a table-colliding arm cannot follow them.
+    Objects,
+    /// The arm collides with everything, the table included.
+    All,
+}
+
+impl ArmCollisions {
+    /// Parses `"off"`, `"objects"` or `"all"`.
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "off" => Ok(Self::Off),
+            "objects" => Ok(Self::Objects),
+            "all" => Ok(Self::All),
+            other => Err(VividexError::unknown("arm_collisions", other, &["off", "objects", "all"])),
+        }
+    }
 }
 
 impl Default for SimConfig {
@@ -95,6 +125,7 @@ impl Default for SimConfig {
             table_half_extents: [0.45, 0.45],
             drive_velocity_targets: false,
             servo_force_limits: false,
+            arm_collisions: ArmCollisions::Objects,
         }
     }
 }
@@ -263,7 +294,7 @@ impl Scene {
                 .translation(Vector::new(cx as Real, cy as Real, -0.025))
                 .friction(1.0)
                 .friction_combine_rule(CoefficientCombineRule::Max)
-                .collision_groups(groups(GROUP_TABLE, GROUP_HAND | GROUP_OBJECT | GROUP_PARTICLE))
+                .collision_groups(groups(GROUP_TABLE, GROUP_HAND | GROUP_ARM | GROUP_OBJECT | GROUP_PARTICLE))
                 .build(),
             table_rb,
             &mut bodies,
@@ -365,15 +396,24 @@ impl Scene {
                 if g.contype == 0 {
                     continue;
                 }
-                let shape = match g.shape {
-                    GeomShape::Capsule { radius, half_length } => SharedShape::capsule_z(half_length as Real, radius as Real),
+                let shape = match &g.shape {
+                    GeomShape::Capsule { radius, half_length } => SharedShape::capsule_z(*half_length as Real, *radius as Real),
                     GeomShape::Box { half_extents } => {
                         SharedShape::cuboid(half_extents.x as Real, half_extents.y as Real, half_extents.z as Real)
                     }
-                    GeomShape::Sphere { radius } => SharedShape::ball(radius as Real),
+                    GeomShape::Sphere { radius } => SharedShape::ball(*radius as Real),
                     GeomShape::Cylinder { radius, half_length } => {
                         // rapier cylinders are along y; MJCF along z.
-                        SharedShape::cylinder(half_length as Real, radius as Real)
+                        SharedShape::cylinder(*half_length as Real, *radius as Real)
+                    }
+                    GeomShape::Convex { points, .. } => {
+                        if config.arm_collisions == ArmCollisions::Off {
+                            continue;
+                        }
+                        let pts: Vec<Vector> = points.iter().map(|p| v(&p.coords)).collect();
+                        SharedShape::convex_hull(&pts).ok_or_else(|| {
+                            VividexError::Value(format!("robot geom {}: degenerate convex hull", g.name))
+                        })?
                     }
                     _ => continue,
                 };
@@ -387,7 +427,12 @@ impl Scene {
                         .density(0.0)
                         .friction(g.friction as Real)
                         .friction_combine_rule(CoefficientCombineRule::Max)
-                        .collision_groups(groups(GROUP_HAND, GROUP_OBJECT | GROUP_TABLE | GROUP_PARTICLE))
+                        .collision_groups(if matches!(g.shape, GeomShape::Convex { .. }) {
+                            let table = if config.arm_collisions == ArmCollisions::All { GROUP_TABLE } else { Group::NONE };
+                            groups(GROUP_ARM, GROUP_OBJECT | GROUP_PARTICLE | table)
+                        } else {
+                            groups(GROUP_HAND, GROUP_OBJECT | GROUP_TABLE | GROUP_PARTICLE)
+                        })
                         .build(),
                     rb,
                     &mut bodies,
@@ -541,7 +586,7 @@ impl Scene {
                 .position(self::pose(&local))
                 .friction(spec.friction as Real)
                 .friction_combine_rule(CoefficientCombineRule::Max)
-                .collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_TABLE | GROUP_OBJECT | GROUP_PARTICLE));
+                .collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_ARM | GROUP_TABLE | GROUP_OBJECT | GROUP_PARTICLE));
             builder = match &spec.piece_masses {
                 Some(m) => builder.mass(m[k] as Real),
                 None => builder.density(spec.density as Real),
@@ -573,7 +618,7 @@ impl Scene {
                 .density((mass / volume) as Real)
                 .friction(friction as Real)
                 .friction_combine_rule(CoefficientCombineRule::Max)
-                .collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_TABLE | GROUP_OBJECT | GROUP_PARTICLE))
+                .collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_ARM | GROUP_TABLE | GROUP_OBJECT | GROUP_PARTICLE))
                 .build();
             colliders.insert_with_parent(c, body, bodies);
         }
@@ -592,7 +637,7 @@ impl Scene {
             .mass(mass as Real)
             .friction(friction as Real)
             .friction_combine_rule(CoefficientCombineRule::Max)
-            .collision_groups(groups(GROUP_PARTICLE, GROUP_HAND | GROUP_TABLE | GROUP_OBJECT | GROUP_PARTICLE | GROUP_OBJECT_LINING))
+            .collision_groups(groups(GROUP_PARTICLE, GROUP_HAND | GROUP_ARM | GROUP_TABLE | GROUP_OBJECT | GROUP_PARTICLE | GROUP_OBJECT_LINING))
             .build();
         colliders.insert_with_parent(c, body, bodies);
         self.extras.push(body);
@@ -609,7 +654,7 @@ impl Scene {
         let Some(o) = &self.object else { return Ok(()) };
         let (body, handles, friction) = (o.body, o.colliders.clone(), o.spec.friction);
         for h in handles {
-            self.state.colliders[h].set_collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_TABLE | GROUP_OBJECT));
+            self.state.colliders[h].set_collision_groups(groups(GROUP_OBJECT, GROUP_HAND | GROUP_ARM | GROUP_TABLE | GROUP_OBJECT));
         }
         for (k, piece) in pieces.iter().enumerate() {
             let (shape, local) = piece_shape(piece, "lining", k)?;
