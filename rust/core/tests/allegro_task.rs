@@ -153,3 +153,59 @@ fn errors_name_what_is_wrong() {
     let e = build_assets(&s).err().unwrap();
     assert!(matches!(e, VividexError::Io { .. }) && e.to_string().contains("data directory"), "{e}");
 }
+
+/// Lowest world z of the UR5 hulls at joint configuration `q` (the fixed base, which stands on
+/// the table, excluded).
+fn lowest_arm_hull_z(robot: &vividex_core::model::robot::Robot, q: &[f64]) -> f64 {
+    use rapier3d::na::{Isometry3, Translation3};
+    use vividex_core::model::mjcf::GeomShape;
+    let fk = robot.forward_kinematics(q);
+    let mut lowest = f64::INFINITY;
+    for (bi, b) in robot.bodies.iter().enumerate().filter(|(_, b)| b.name != "right_base_link_inertia") {
+        for g in &b.geoms {
+            if let GeomShape::Convex { points, .. } = &g.shape {
+                let iso = fk[bi] * Isometry3::from_parts(Translation3::from(g.pos), g.quat);
+                lowest = points.iter().map(|p| (iso * p).z).fold(lowest, f64::min);
+            }
+        }
+    }
+    lowest
+}
+
+#[test]
+fn references_put_the_ur5_wrist_under_the_table_on_every_ik_branch() {
+    // Why `ArmCollisions::All` is not the default (docs/allegro.md "Arm colliders"): the IK'd
+    // Protocol #1 references take the arm's hulls below the table top (z = 0), and at the worst
+    // frame no UR5 branch reaching the same palm pose keeps them above it (100 random restarts).
+    use vividex_core::model::ik;
+    let Some(mut t) = task(2, "relative", RewardParams::default(), 0) else { return };
+    t.reset(Some(0));
+    let robot = t.scene.robot.clone();
+    let frames: Vec<Vec<f64>> = t.episode.pre_qpos.iter().chain(&t.episode.qpos).cloned().collect();
+    let (worst_frame, worst_z) = frames
+        .iter()
+        .enumerate()
+        .map(|(i, q)| (i, lowest_arm_hull_z(&robot, q)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    assert!(worst_z < -0.05, "the mustard reference's arm reaches only {worst_z} m (table top at 0)");
+    let palm = robot.body_index(ur5_allegro::PALM_BODY).unwrap();
+    let q = &frames[worst_frame];
+    let target = robot.forward_kinematics(q)[palm];
+    let mut best = f64::NEG_INFINITY;
+    let mut x: u64 = 12345;
+    for _ in 0..100 {
+        let mut q0 = q.clone();
+        for qi in q0.iter_mut().take(ur5_allegro::ARM_DOF) {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            *qi = ((x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * std::f64::consts::PI;
+        }
+        let (sol, ep, ew) = ik::solve_pose(&robot, &q0, palm, 0..ur5_allegro::ARM_DOF, &target, 300);
+        if ep < 1e-4 && ew < 1e-3 {
+            best = best.max(lowest_arm_hull_z(&robot, &sol));
+        }
+    }
+    assert!(best.is_finite(), "no IK restart reached the palm pose");
+    assert!(best < -0.02, "an IK branch keeps the arm {best} m from the table top");
+    println!("mustard, stage 2 seed 0: worst frame {worst_frame}, arm {worst_z:.3} m; best of 100 IK branches {best:.3} m");
+}
