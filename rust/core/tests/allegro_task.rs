@@ -154,22 +154,9 @@ fn errors_name_what_is_wrong() {
     assert!(matches!(e, VividexError::Io { .. }) && e.to_string().contains("data directory"), "{e}");
 }
 
-/// Lowest world z of the UR5 hulls at joint configuration `q` (the fixed base, which stands on
-/// the table, excluded).
+/// Lowest world z of the UR5 hulls at joint configuration `q` (base excluded).
 fn lowest_arm_hull_z(robot: &vividex_core::model::robot::Robot, q: &[f64]) -> f64 {
-    use rapier3d::na::{Isometry3, Translation3};
-    use vividex_core::model::mjcf::GeomShape;
-    let fk = robot.forward_kinematics(q);
-    let mut lowest = f64::INFINITY;
-    for (bi, b) in robot.bodies.iter().enumerate().filter(|(_, b)| b.name != "right_base_link_inertia") {
-        for g in &b.geoms {
-            if let GeomShape::Convex { points, .. } = &g.shape {
-                let iso = fk[bi] * Isometry3::from_parts(Translation3::from(g.pos), g.quat);
-                lowest = points.iter().map(|p| (iso * p).z).fold(lowest, f64::min);
-            }
-        }
-    }
-    lowest
+    common::lowest_arm_hull_point(robot, &robot.forward_kinematics(q)).0
 }
 
 #[test]

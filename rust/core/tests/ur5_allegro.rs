@@ -379,27 +379,6 @@ fn force_limited_drives_cap_the_servo_force_and_keep_tracking() {
     assert!(without > 0.02, "without the velocity target the servo lags c / kp x speed, got {without} rad");
 }
 
-/// Lowest world z of the arm's convex hulls (the fixed base, which sits on the table, excluded).
-fn lowest_arm_point(robot: &vividex_core::model::robot::Robot, scene: &vividex_core::sim::Scene) -> (f64, String) {
-    use rapier3d::na::{Isometry3, Translation3};
-    use vividex_core::model::mjcf::GeomShape;
-    let mut lowest = (f64::INFINITY, String::new());
-    for (bi, b) in robot.bodies.iter().enumerate().filter(|(_, b)| b.name != "right_base_link_inertia") {
-        for g in &b.geoms {
-            if let GeomShape::Convex { points, .. } = &g.shape {
-                let iso = scene.body_pose(bi) * Isometry3::from_parts(Translation3::from(g.pos), g.quat);
-                for p in points.iter() {
-                    let z = (iso * p).z;
-                    if z < lowest.0 {
-                        lowest = (z, b.name.clone());
-                    }
-                }
-            }
-        }
-    }
-    lowest
-}
-
 /// The URDF's mesh scale (only the attachment pieces are in mm).
 fn scale_of(mesh: &str) -> rapier3d::na::Vector3<f64> {
     let s = if mesh.starts_with("support_meshes") { 0.001 } else { 1.0 };
@@ -469,7 +448,8 @@ fn arm_hulls_stop_the_arm_at_the_table() {
             target[joint] += sign * 0.05 * k as f64;
             scene.set_ctrl(&scene.ctrl_for_qpos(&target)).unwrap();
             scene.step();
-            let low = lowest_arm_point(&robot, &scene);
+            let poses: Vec<_> = (0..robot.bodies.len()).map(|i| scene.body_pose(i)).collect();
+            let low = common::lowest_arm_hull_point(&robot, &poses);
             if low.0 < lowest.0 {
                 lowest = low;
             }

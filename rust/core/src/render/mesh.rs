@@ -358,7 +358,8 @@ pub fn tessellate_geom(shape: &GeomShape) -> Result<Option<TriMesh>> {
             let pts: Vec<rapier3d::prelude::Vector> =
                 points.iter().map(|p| rapier3d::prelude::Vector::new(p.x as f32, p.y as f32, p.z as f32)).collect();
             let Some(hull) = rapier3d::prelude::SharedShape::convex_hull(&pts) else { return Ok(None) };
-            let (v, i) = hull.as_convex_polyhedron().expect("a convex hull is a polyhedron").to_trimesh();
+            let Some(poly) = hull.as_convex_polyhedron() else { return Ok(None) };
+            let (v, i) = poly.to_trimesh();
             from_parry(v, i)
         }
         GeomShape::Plane => return Ok(None),
