@@ -134,6 +134,26 @@ def test_resume_continues_seeds_and_refuses_other_settings(tmp_path, small_datas
         lrd.collect(["reference"], root=tmp_path, repo_id="local/test", episodes=1)
 
 
+_CAN = "ycb-005_tomato_soup_can-20200709-subject-01-20200709_142853"
+
+
+def test_resume_with_more_policies_extends_the_dataset_in_its_cloud_settings(tmp_path):
+    root = tmp_path / "ds"
+    lrd.collect(["reference"], root=root, repo_id="local/ext", episodes=1, keep="all", seed=3, point_cloud=CLOUD)
+    # A second source, given after the stored one, without point-cloud settings: it gets the dataset's.
+    s = lrd.collect(["reference", "reference"], root=root, repo_id="local/ext", episodes=1, keep="all", seed=3,
+                    env_kwargs={"tail_ease_steps": 4})
+    assert s["resumed"] and s["episodes"] == 2
+    j = lrd.load_journal(root)
+    assert [x["kept"] for x in j["sources"]] == [1, 1]
+    assert j["sources"][1]["env_kwargs"]["point_cloud"] == CLOUD
+    assert j["sources"][1]["env_kwargs"]["tail_ease_steps"] == 4
+    ds = LeRobotDataset("local/ext", root=root)
+    assert ds.meta.total_episodes == 2 and ds[ds.meta.episodes["dataset_from_index"][1]]["observation.point_cloud"].shape == (256, 6)
+    with pytest.raises(ValueError, match="same policies"):
+        lrd.collect([str(REPO / "policies" / "relocate" / f"{_CAN}.zip")], root=root, repo_id="local/ext", episodes=1, keep="all", seed=3)
+
+
 _COLLECT_SCRIPT = """
 import sys
 from vividex_envs.lerobot.dataset import collect
@@ -329,3 +349,66 @@ def test_lerobot_train_discovers_the_plugin(tmp_path, small_dataset):
     policy, pre, post, _ = load_lerobot_policy(ckpt)
     obs = {"observation.state": torch.zeros(60), "observation.point_cloud": torch.zeros(1, 256, 6)}
     assert tuple(post(policy.select_action(pre(obs))).shape) == (1, 30)
+
+
+@pytest.fixture(scope="module")
+def all_frame_dataset(tmp_path_factory) -> Path:
+    """Two reference-replay episodes with 64-point frame='all' clouds (Adroit: 6 + 3 x 6 = 24 channels)."""
+    root = tmp_path_factory.mktemp("lr_all") / "ds"
+    os.environ["HF_HUB_OFFLINE"] = "1"
+    s = lrd.collect(["reference"], root=root, repo_id="local/all", episodes=2, keep="all", seed=5,
+                    point_cloud={"num_points": 64, "frame": "all"})
+    assert s["episodes"] == 2
+    return root
+
+
+def test_cloud_frame_variants_read_only_their_channels(tmp_path, all_frame_dataset, small_dataset):
+    from vividex_envs.lerobot.policies.pointnet import cloud_frame_channels
+
+    assert cloud_frame_channels("world", 24) == (0, 1, 2)
+    assert cloud_frame_channels("target", 21) == (0, 1, 2, 3, 4, 5)
+    assert cloud_frame_channels("hand", 21) == (0, 1, 2) + tuple(range(6, 21))
+    assert cloud_frame_channels("all", 24) == tuple(range(24))
+    torch.manual_seed(0)
+    cloud = torch.randn(1, 64, 24)
+    for frame, read in (("world", 3), ("hand", 21)):
+        train_visual(all_frame_dataset, tmp_path / frame, policy_type="vividex_pointnet_bc", steps=2, batch_size=4,
+                     cloud_frame=frame)
+        policy, pre, post, _ = load_lerobot_policy(tmp_path / frame)
+        assert tuple(policy.config.point_cloud_channels) == cloud_frame_channels(frame, 24)
+        assert policy.encoder.pointnet.in_channels == read
+
+        def act(c):
+            policy.reset()
+            return post(policy.select_action(pre({"observation.state": torch.zeros(60), "observation.point_cloud": c})))
+
+        base = act(cloud)
+        target_changed = cloud.clone()
+        target_changed[..., 3:6] += 1.0  # p - goal: read by neither variant
+        torch.testing.assert_close(act(target_changed), base)
+        world_changed = cloud.clone()
+        world_changed[..., 0] += 1.0
+        assert not torch.allclose(act(world_changed), base)
+    with pytest.raises(ValueError, match="frame='all'.*target"):
+        train_visual(small_dataset, tmp_path / "bad", policy_type="vividex_pointnet_bc", steps=1, cloud_frame="world")
+    with pytest.raises(ValueError, match="point_cloud_channels"):
+        train_visual(all_frame_dataset, tmp_path / "bad2", policy_type="vividex_pointnet_bc", steps=1,
+                     overrides={"point_cloud_channels": [0, 0, 30]})
+
+
+def test_evaluate_sources_writes_one_row_per_sequence_and_the_mean(tmp_path, all_frame_dataset):
+    from vividex_envs.cli import main
+
+    assert main(["train-visual", "--dataset", str(all_frame_dataset), "--policy", "vividex_pointnet_bc",
+                 "--steps", "2", "--batch-size", "4", "--cloud-frame", "target", "--out", str(tmp_path / "run")]) == 0
+    out = tmp_path / "suite"
+    assert main(["evaluate", str(tmp_path / "run"), "--sources", "--episodes", "1", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["cases"]) == 1 and summary["episodes_per_case"] == 1
+    case = summary["cases"][0]
+    per_case = json.loads((out / f"{case['case']}.json").read_text())
+    assert per_case["mean"]["SR10"] == case["SR10"] == summary["mean"]["SR10"]
+    assert per_case["env_kwargs"]["point_cloud"]["frame"] == "all" and per_case["env_kwargs"]["obs_mode"] == "pointcloud"
+    assert "mean of 1" in (out / "summary.md").read_text()
+    # A PPO zip has no sources: the flag is refused with the path in the message.
+    assert main(["evaluate", "reference", "--sources", "--episodes", "1"]) == 2

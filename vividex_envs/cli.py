@@ -137,6 +137,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--stage", type=int, choices=(0, 1, 2), default=2)
     e.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     e.add_argument("--out", default=None, help="write FILE.md, FILE.csv (episodes) and FILE.json")
+    e.add_argument("--sources", action="store_true",
+                   help="LeRobot policy: evaluate on every sequence of its dataset, in the env kwargs each was "
+                        "collected with (--episodes each; --out DIR gets one file per sequence and summary.md)")
+    e.add_argument("--trajectories", nargs="+", default=None, metavar="SEQ",
+                   help="LeRobot policy: evaluate on each of these sequences too (e.g. unseen objects), in the "
+                        "first source's env kwargs or --env-kwargs")
     r = sub.add_parser(
         "render", help="record one episode (reference replay or a PPO checkpoint) as a video",
         description="Run one episode and write its RGB frames (rendered in Rust) to an .mp4 or .gif.",
@@ -267,7 +273,12 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         from vividex_envs.lerobot.cli import evaluate_command
 
         a.env_kwargs = env_kwargs
+        if a.sources or a.trajectories:
+            return _evaluate_suite(a)
         res = evaluate_command(a)
+    elif a.sources or a.trajectories:
+        raise ValueError(f"--sources / --trajectories evaluate a LeRobot checkpoint; {a.policy!r} is not one "
+                         "(evaluate a PPO policy on another sequence with --trajectory)")
     else:
         res = evaluate(
             a.policy, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir, env_kwargs=env_kwargs, mode=a.mode,
@@ -281,6 +292,22 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         f"stage {res['stage']}, {'stochastic' if a.stochastic else 'deterministic'}; object {res['object']}, "
         f"reference {res['reference']}; {t['env_steps_per_s']:.0f} env steps/s"
     )
+    if res.get("written"):
+        print("wrote " + ", ".join(res["written"]))
+    return 0
+
+
+def _evaluate_suite(a: argparse.Namespace) -> int:
+    from vividex_envs.lerobot.evaluate import evaluate_lerobot_suite, suite_cases
+
+    if a.trajectory is not None or a.object is not None:
+        raise ValueError("--sources / --trajectories choose the sequences: drop --trajectory / --object")
+    cases = suite_cases(a.policy, sources=a.sources, trajectories=a.trajectories, env_kwargs=a.env_kwargs)
+    res = evaluate_lerobot_suite(a.policy, cases, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir,
+                                 mode=a.mode, stage=a.stage, out=a.out)
+    from vividex_envs.lerobot.evaluate import _suite_markdown
+
+    print(_suite_markdown(res))
     if res.get("written"):
         print("wrote " + ", ".join(res["written"]))
     return 0

@@ -70,6 +70,9 @@ def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
     t.add_argument("--device", default="cpu")
     t.add_argument("--policy-kwargs", type=json_dict, default=None,
                    help="policy config overrides as JSON, e.g. '{\"down_dims\": [128, 256, 512]}'")
+    t.add_argument("--cloud-frame", choices=("world", "target", "hand", "all"), default=None,
+                   help="train on these frame features of a dataset collected with --frame all "
+                        "(the Table V variants from one dataset)")
     t.add_argument("--log-every", type=positive_int, default=50)
     t.add_argument("--save-every", type=positive_int, default=None, help="steps between checkpoints (default: end)")
     t.add_argument("--engine", choices=("vividex", "lerobot"), default="vividex",
@@ -112,14 +115,23 @@ def _cmd_train_visual(a: argparse.Namespace) -> int:
                 f"--policy.device={a.device}", "--policy.push_to_hub=false", f"--steps={a.steps}",
                 f"--batch_size={a.batch_size}", "--num_workers=0", f"--output_dir={a.out}", "--wandb.enable=false",
                 f"--seed={a.seed}", f"--log_freq={a.log_every}", f"--save_freq={a.save_every or a.steps}"]
-        for k, v in (a.policy_kwargs or {}).items():
+        kwargs = dict(a.policy_kwargs or {})
+        if a.cloud_frame is not None:
+            from lerobot.datasets import LeRobotDatasetMetadata
+
+            from vividex_envs.lerobot.train import _frame_channels
+
+            meta = LeRobotDatasetMetadata(repo, root=a.dataset)
+            kwargs["point_cloud_channels"] = list(_frame_channels(meta, load_journal(a.dataset) or {}, a.cloud_frame))
+        for k, v in kwargs.items():
             args.append(f"--policy.{k}={json.dumps(v) if not isinstance(v, str) else v}")
         return run_lerobot_train(args + extra)
     if a.lerobot_args and [x for x in a.lerobot_args if x != "--"]:
         raise ValueError(f"extra arguments {a.lerobot_args} need --engine lerobot")
     s = train_visual(a.dataset, a.out, policy_type=a.policy, steps=a.steps, batch_size=a.batch_size, seed=a.seed,
                      repo_id=a.repo_id, overrides=a.policy_kwargs, device=a.device, log_every=a.log_every,
-                     save_every=a.save_every, progress=lambda m: print(m, file=sys.stderr))
+                     save_every=a.save_every, progress=lambda m: print(m, file=sys.stderr),
+                     cloud_frame=a.cloud_frame)
     print(f"{a.policy}: {s['steps']} steps, loss {s['first_loss']:.4f} -> {s['last_loss']:.4f}, "
           f"{s['step_s']:.3f} s/step; checkpoint {s['checkpoint']}")
     return 0

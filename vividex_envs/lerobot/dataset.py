@@ -290,7 +290,9 @@ def collect(
     Args:
         policies: SB3 PPO zips or run directories (their ``<zip>.json`` gives the env), or
             ``"reference"`` (replay of the episode's reference; give its trajectory in env_kwargs).
-        root: dataset directory; created, or resumed when it holds a collect journal.
+        root: dataset directory; created, or resumed when it holds a collect journal. A resume
+            takes the stored policies (or none); policies listed after them are new sources,
+            collected in the dataset's point-cloud settings (a dataset grows by sequences).
         repo_id: LeRobot repo id (``user/name``; ``local/name`` for a dataset that stays here).
         episodes: kept episodes wanted per policy.
         seed: attempt k of a policy is reset with seed ``seed + k``.
@@ -343,8 +345,15 @@ def collect(
         stored = [s["policy"] for s in journal["sources"]]
         sources = [_Source(s["policy"], s["env_kwargs"], s["attempts"], s["kept"], s["task"], s["object"])
                    for s in journal["sources"]]
-        if policies and [_source_for(p, env_kwargs).policy for p in policies] != stored:
-            raise ValueError(f"{root} was collected from {stored}; resume with the same policies (or none)")
+        given = [_source_for(p, env_kwargs).policy for p in policies or []]
+        if given and given[:len(stored)] != stored:
+            raise ValueError(f"{root} was collected from {stored}; resume with the same policies (or none), "
+                             "optionally followed by new ones")
+        if given[len(stored):]:
+            # Extend: new sources are collected in the dataset's vision settings (obs mode, cloud).
+            first = journal["sources"][0]["env_kwargs"] if journal["sources"] else {}
+            vision = {k: first[k] for k in ("obs_mode", "point_cloud") if k in first}
+            sources += [_source_for(p, {**vision, **(env_kwargs or {})}) for p in policies[len(stored):]]
         settings = journal["settings"]
         for k, v in (("seed", seed), ("keep", keep), ("success_metric", success_metric), ("stage", stage)):
             if settings[k] != v:

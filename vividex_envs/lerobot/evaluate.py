@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["evaluate_lerobot", "is_lerobot_checkpoint", "load_lerobot_policy", "resolve_checkpoint"]
+__all__ = ["evaluate_lerobot", "evaluate_lerobot_suite", "is_lerobot_checkpoint", "load_lerobot_policy",
+           "resolve_checkpoint", "suite_cases"]
 
 
 def resolve_checkpoint(path: str | os.PathLike) -> Path:
@@ -161,3 +162,94 @@ def evaluate_lerobot(
     if out is not None:
         result["written"] = [str(p) for p in write_outputs(result, out)]
     return result
+
+
+def suite_cases(checkpoint: str | os.PathLike, *, sources: bool = False,
+                trajectories: list[str] | None = None,
+                env_kwargs: dict[str, Any] | None = None) -> list[tuple[str, dict[str, Any]]]:
+    """``(label, env kwargs)`` per evaluation of a multi-sequence (unified) policy.
+
+    ``sources``: one case per source policy of the checkpoint's dataset, in the env kwargs that
+    source was collected with (its sequence, reference options and point-cloud settings).
+    ``trajectories``: one case per sequence, in ``env_kwargs`` (default: the first source's) with
+    the trajectory replaced and the object taken from it (e.g. the paper's unseen objects).
+    """
+    side = load_lerobot_policy_sidecar(checkpoint)
+    srcs = side.get("sources", [])
+    cases: list[tuple[str, dict[str, Any]]] = []
+    if sources:
+        if not srcs:
+            raise ValueError(f"{str(checkpoint)!r}: its vividex.json lists no sources to evaluate on")
+        for s in srcs:
+            kw = dict(s["env_kwargs"])
+            cases.append((Path(str(kw.get("trajectory") or s.get("object") or s["policy"])).stem, kw))
+    base = dict(env_kwargs if env_kwargs is not None else (srcs[0]["env_kwargs"] if srcs else side.get("env_kwargs", {})))
+    for t in trajectories or []:
+        kw = {**base, "trajectory": os.fspath(t)}
+        kw.pop("object", None)
+        cases.append((Path(os.fspath(t)).stem, kw))
+    if not cases:
+        raise ValueError("nothing to evaluate: give sources=True or trajectories")
+    return cases
+
+
+def load_lerobot_policy_sidecar(checkpoint: str | os.PathLike) -> dict[str, Any]:
+    """The checkpoint's ``vividex.json`` (``{}`` when it has none)."""
+    d = resolve_checkpoint(checkpoint)
+    f = d / "vividex.json"
+    return json.loads(f.read_text()) if f.is_file() else {}
+
+
+def evaluate_lerobot_suite(
+    checkpoint: str | os.PathLike,
+    cases: list[tuple[str, dict[str, Any]]],
+    episodes: int = 100,
+    seed: int = 0,
+    data_dir: str | os.PathLike | None = None,
+    mode: str = "test",
+    stage: int = 2,
+    *,
+    out: str | os.PathLike | None = None,
+    device: str = "cpu",
+) -> dict[str, Any]:
+    """``evaluate_lerobot`` on each ``(label, env kwargs)`` case (``suite_cases``), ``episodes`` each.
+
+    With ``out``: ``OUT/<label>.{md,csv,json}`` per case and ``OUT/summary.{md,json}``, a table with
+    one row per case (object, SR10, SR5, SR3, E_o, E_h) and the mean over the cases.
+    """
+    from vividex_envs.rl.evaluate import _strip
+
+    rows, results = [], []
+    t0 = time.perf_counter()
+    for label, kw in cases:
+        r = evaluate_lerobot(checkpoint, episodes=episodes, seed=seed, data_dir=data_dir, env_kwargs=_strip(kw),
+                             mode=mode, stage=stage, out=None if out is None else Path(out) / label, device=device)
+        m = r["mean"]
+        rows.append({"case": label, "object": r["object"], **{k: m.get(k) for k in _SUITE_COLS}})
+        results.append(r)
+        print(f"vividex evaluate: {label}: SR10 {m.get('SR10'):.2f} SR3 {m.get('SR3'):.2f}", file=sys.stderr)
+    mean = {k: float(np.mean([row[k] for row in rows])) for k in _SUITE_COLS}
+    summary = {"policy": str(resolve_checkpoint(checkpoint)), "episodes_per_case": int(episodes), "seed": int(seed),
+               "mode": mode, "stage": stage, "cases": rows, "mean": mean, "seconds": time.perf_counter() - t0}
+    if out is not None:
+        o = Path(out)
+        o.mkdir(parents=True, exist_ok=True)
+        (o / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+        (o / "summary.md").write_text(_suite_markdown(summary))
+        summary["written"] = [str(o / "summary.md"), str(o / "summary.json")]
+    return summary
+
+
+_SUITE_COLS = ("SR10", "SR5", "SR3", "E_o", "E_h")
+
+
+def _suite_markdown(summary: dict[str, Any]) -> str:
+    def fmt(k, v):
+        return f"{100 * v:.2f} cm" if k in ("E_o", "E_h") else f"{v:.2f}"
+
+    head = "| case | object | " + " | ".join(_SUITE_COLS) + " |\n|---|---|" + "---|" * len(_SUITE_COLS) + "\n"
+    body = "".join(f"| {r['case']} | {r['object']} | " + " | ".join(fmt(k, r[k]) for k in _SUITE_COLS) + " |\n"
+                   for r in summary["cases"])
+    mean = f"| **mean of {len(summary['cases'])}** | | " + " | ".join(fmt(k, summary["mean"][k]) for k in _SUITE_COLS) + " |\n"
+    return (head + body + mean + f"\n{summary['episodes_per_case']} episodes per case, seeds {summary['seed']}.., "
+            f"mode {summary['mode']}, stage {summary['stage']}; policy {summary['policy']}.\n")

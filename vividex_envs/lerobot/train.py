@@ -101,6 +101,22 @@ def make_policy_for_dataset(policy_type: str, meta, overrides: dict[str, Any] | 
     return policy, pre, post
 
 
+def _frame_channels(meta, journal: dict, frame: str) -> tuple[int, ...]:
+    """``point_cloud_channels`` for ``frame`` of a dataset whose clouds are ``frame="all"``."""
+    from vividex_envs.lerobot.dataset import CLOUD_KEY
+    from vividex_envs.lerobot.policies.pointnet import cloud_frame_channels
+
+    ft = meta.features.get(CLOUD_KEY)
+    if ft is None:
+        raise ValueError(f"cloud_frame={frame!r}: the dataset has no {CLOUD_KEY!r} (collected with --state-only?)")
+    frames = {((s.get("env_kwargs") or {}).get("point_cloud") or {}).get("frame", "world")
+              for s in journal.get("sources", [])}
+    if frames != {"all"}:
+        raise ValueError(f"cloud_frame={frame!r} selects channels of frame='all' clouds; this dataset's "
+                         f"sources were collected with frame {sorted(frames)}")
+    return cloud_frame_channels(frame, int(ft["shape"][-1]))
+
+
 def _to_torch(batch: dict[str, np.ndarray]):
     import torch
 
@@ -122,12 +138,15 @@ def train_visual(
     save_every: int | None = None,
     torch_threads: int | None = 1,
     progress: Callable[[str], None] | None = None,
+    cloud_frame: str | None = None,
 ) -> dict[str, Any]:
     """Train ``policy_type`` on the dataset at ``dataset_root``; checkpoints under ``out_dir``.
 
     Returns ``{"out_dir", "checkpoint", "losses": [(step, loss)], "first_loss", "last_loss",
     "seconds", "step_s"}``; the loss values are means over ``log_every`` steps. ``torch_threads``
     defaults to 1: on this 2-core machine, shared, 2 threads made a step 6x slower (docs/lerobot.md).
+    ``cloud_frame`` (``"world"``, ``"target"``, ``"hand"``, ``"all"``): train on those frame features
+    of a dataset collected with ``frame="all"`` (sets the policy's ``point_cloud_channels``).
     """
     import torch
     from lerobot.datasets import LeRobotDataset
@@ -149,6 +168,8 @@ def train_visual(
         torch.set_num_threads(int(torch_threads))
 
     ds = LeRobotDataset(repo_id, root=root)
+    if cloud_frame is not None:
+        overrides = {**(overrides or {}), "point_cloud_channels": _frame_channels(ds.meta, journal, cloud_frame)}
     policy, pre, post = make_policy_for_dataset(policy_type, ds.meta, overrides, device)
     cfg = policy.config
     obs_keys = [k for k in cfg.input_features]

@@ -27,6 +27,8 @@ from lerobot.configs.types import FeatureType
 from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 from lerobot.utils.constants import OBS_STATE
 
+from .pointnet import check_cloud_channels
+
 __all__ = ["OBS_POINT_CLOUD", "VividexDP3Config", "VividexDP3CpuConfig"]
 
 #: Dataset / batch key of the point cloud.
@@ -44,6 +46,9 @@ class VividexDP3Config(DiffusionConfig):
         pointnet_out_dim: cloud feature size after max-pool (DP3: 64).
         state_mlp_dims: proprioception MLP widths (DP3: 64, 64).
         pointnet_layernorm: LayerNorm after each PointNet layer (DP3: yes).
+        point_cloud_channels: indices of the cloud channels the encoder reads (default: all); e.g.
+            ``pointnet.cloud_frame_channels("world", 21)`` = (0, 1, 2), the world xyz of an Allegro
+            ``frame="all"`` cloud (``vividex train-visual --cloud-frame``).
     """
 
     n_obs_steps: int = 2
@@ -82,6 +87,7 @@ class VividexDP3Config(DiffusionConfig):
     pointnet_out_dim: int = 64
     state_mlp_dims: tuple[int, ...] = (64, 64)
     pointnet_layernorm: bool = True
+    point_cloud_channels: tuple[int, ...] | None = None
 
     def __post_init__(self):
         super().__post_init__()
@@ -108,6 +114,7 @@ class VividexDP3Config(DiffusionConfig):
                 raise ValueError(f"{self.point_cloud_key!r} must have shape (points, channels), got {tuple(ft.shape)}")
             if ft.type is not FeatureType.STATE:
                 raise ValueError(f"{self.point_cloud_key!r} must be a STATE feature (float32 array), got {ft.type}")
+            check_cloud_channels(self.point_cloud_channels, ft.shape[-1])
         if self.image_features:
             raise ValueError(f"image inputs are not supported by this policy: {sorted(self.image_features)}")
 

@@ -17,6 +17,7 @@ from lerobot.optim import AdamConfig
 from lerobot.utils.constants import OBS_STATE
 
 from .configuration_vividex_dp3 import OBS_POINT_CLOUD
+from .pointnet import check_cloud_channels
 
 __all__ = ["VividexPointNetBCConfig"]
 
@@ -24,8 +25,8 @@ __all__ = ["VividexPointNetBCConfig"]
 @PreTrainedConfig.register_subclass("vividex_pointnet_bc")
 @dataclass
 class VividexPointNetBCConfig(PreTrainedConfig):
-    """PointNet BC. Args: the encoder fields of ``VividexDP3Config``, ``head_dims`` (256, 256), and
-    Adam ``optimizer_lr`` / ``optimizer_weight_decay``."""
+    """PointNet BC. Args: the encoder fields of ``VividexDP3Config`` (``point_cloud_channels``
+    included), ``head_dims`` (256, 256), and Adam ``optimizer_lr`` / ``optimizer_weight_decay``."""
 
     n_obs_steps: int = 1
     normalization_mapping: dict[str, NormalizationMode] = field(
@@ -40,6 +41,7 @@ class VividexPointNetBCConfig(PreTrainedConfig):
     pointnet_out_dim: int = 64
     state_mlp_dims: tuple[int, ...] = (64, 64)
     pointnet_layernorm: bool = True
+    point_cloud_channels: tuple[int, ...] | None = None
     head_dims: tuple[int, ...] = (256, 256)
     optimizer_lr: float = 3e-4
     optimizer_weight_decay: float = 1e-6
@@ -59,6 +61,8 @@ class VividexPointNetBCConfig(PreTrainedConfig):
         ft = self.point_cloud_feature
         if ft is not None and (len(ft.shape) != 2 or ft.type is not FeatureType.STATE):
             raise ValueError(f"{self.point_cloud_key!r} must be a (points, channels) STATE feature, got {ft}")
+        if ft is not None:
+            check_cloud_channels(self.point_cloud_channels, ft.shape[-1])
 
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay)

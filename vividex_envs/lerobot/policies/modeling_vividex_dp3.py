@@ -48,6 +48,7 @@ class VividexDP3Model(DiffusionModel):
             pointnet_out_dim=config.pointnet_out_dim,
             state_mlp_dims=config.state_mlp_dims,
             use_layernorm=config.pointnet_layernorm,
+            cloud_channel_index=config.point_cloud_channels,
         )
         self.unet = DiffusionConditionalUnet1d(config, global_cond_dim=self.encoder.out_dim * config.n_obs_steps)
         self.noise_scheduler = _make_noise_scheduler(

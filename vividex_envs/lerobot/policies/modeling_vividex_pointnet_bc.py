@@ -33,6 +33,7 @@ class VividexPointNetBCPolicy(PreTrainedPolicy):
             pointnet_out_dim=config.pointnet_out_dim,
             state_mlp_dims=config.state_mlp_dims,
             use_layernorm=config.pointnet_layernorm,
+            cloud_channel_index=config.point_cloud_channels,
         )
         layers: list[nn.Module] = []
         prev = self.encoder.out_dim

@@ -4,6 +4,11 @@ DP3 ("3D Diffusion Policy", Ze et al. 2024; spec section 5 and lerobot-notes.md 
 per point ``Linear C-64-128-256``, each followed by LayerNorm and ReLU, max-pool over the points,
 then ``Linear 256->64`` and LayerNorm. The proprioception goes through ``Linear state-64, ReLU,
 Linear 64-64``. One observation step is encoded as ``cat(cloud 64, state 64)`` = 128 numbers.
+
+``cloud_channel_index`` (the configs' ``point_cloud_channels``) makes the encoder read a subset of
+the cloud's channels: a dataset collected with ``frame="all"`` (``[p, p - goal, hand frames]``)
+then trains the world-frame, target-frame and hand-frame variants of the paper's Table V
+(``cloud_frame_channels``) without being collected again.
 """
 
 from __future__ import annotations
@@ -13,7 +18,35 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
-__all__ = ["DP3PointNet", "StateMLP", "ObservationEncoder"]
+__all__ = ["DP3PointNet", "StateMLP", "ObservationEncoder", "cloud_frame_channels", "check_cloud_channels"]
+
+#: Channel layout of a ``frame="all"`` cloud (``render/pointcloud.rs`` ``FrameFeatures::All``): world
+#: xyz (0-2), ``p - goal`` (3-5), then 3 per hand frame.
+_ALL_WORLD, _ALL_TARGET, _ALL_HAND0 = (0, 1, 2), (3, 4, 5), 6
+
+
+def cloud_frame_channels(frame: str, channels: int) -> tuple[int, ...]:
+    """Indices of the channels of a ``frame="all"`` cloud with ``channels`` channels that make up the
+    ``frame`` features (``"world"``: p; ``"target"``: p, p - goal; ``"hand"``: p and the hand frames;
+    ``"all"``: every channel)."""
+    if channels < 6 or (channels - 6) % 3:
+        raise ValueError(f"a frame='all' cloud has 6 + 3 x hand frames channels, got {channels}")
+    hand = tuple(range(_ALL_HAND0, channels))
+    table = {"world": _ALL_WORLD, "target": _ALL_WORLD + _ALL_TARGET, "hand": _ALL_WORLD + hand,
+             "all": tuple(range(channels))}
+    if frame not in table:
+        raise ValueError(f"unknown cloud frame {frame!r}: expected one of {sorted(table)}")
+    return table[frame]
+
+
+def check_cloud_channels(index: Sequence[int] | None, channels: int, name: str = "point_cloud_channels") -> None:
+    """Raise ``ValueError`` naming ``name`` unless ``index`` is None or distinct ints in [0, channels)."""
+    if index is None:
+        return
+    idx = list(index)
+    if not idx or any(not isinstance(i, int) or isinstance(i, bool) or not 0 <= i < channels for i in idx) \
+            or len(set(idx)) != len(idx):
+        raise ValueError(f"{name} must be distinct channel indices in [0, {channels}), got {tuple(index)!r}")
 
 
 class DP3PointNet(nn.Module):
@@ -62,11 +95,19 @@ class ObservationEncoder(nn.Module):
     """One observation step ``(state (..., S), cloud (..., N, C) or None)`` -> ``(..., out_dim)``."""
 
     def __init__(self, state_dim: int, cloud_channels: int | None, pointnet_dims: Sequence[int],
-                 pointnet_out_dim: int, state_mlp_dims: Sequence[int], use_layernorm: bool = True):
+                 pointnet_out_dim: int, state_mlp_dims: Sequence[int], use_layernorm: bool = True,
+                 cloud_channel_index: Sequence[int] | None = None):
         super().__init__()
         self.state_mlp = StateMLP(state_dim, state_mlp_dims)
-        self.pointnet = (None if cloud_channels is None
-                         else DP3PointNet(cloud_channels, pointnet_dims, pointnet_out_dim, use_layernorm))
+        read, index = cloud_channels, None
+        if cloud_channels is not None and cloud_channel_index is not None:
+            check_cloud_channels(cloud_channel_index, cloud_channels)
+            index = torch.tensor(list(cloud_channel_index), dtype=torch.long)
+            read = len(cloud_channel_index)
+        # Not persistent: the config holds it, and checkpoints without it still load.
+        self.register_buffer("cloud_channel_index", index, persistent=False)
+        self.pointnet = (None if read is None
+                         else DP3PointNet(read, pointnet_dims, pointnet_out_dim, use_layernorm))
         self.out_dim = self.state_mlp.out_dim + (0 if self.pointnet is None else self.pointnet.out_dim)
 
     def forward(self, state: Tensor, cloud: Tensor | None) -> Tensor:
@@ -74,5 +115,7 @@ class ObservationEncoder(nn.Module):
         if self.pointnet is not None:
             if cloud is None:
                 raise ValueError("this policy was built with a point-cloud encoder: the batch needs the point cloud")
+            if self.cloud_channel_index is not None:
+                cloud = cloud.index_select(-1, self.cloud_channel_index)
             feats.append(self.pointnet(cloud))
         return torch.cat(feats, dim=-1)
