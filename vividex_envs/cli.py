@@ -298,16 +298,14 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
 
 
 def _evaluate_suite(a: argparse.Namespace) -> int:
-    from vividex_envs.lerobot.evaluate import evaluate_lerobot_suite, suite_cases
+    from vividex_envs.lerobot.evaluate import evaluate_lerobot_suite, suite_cases, suite_markdown
 
     if a.trajectory is not None or a.object is not None:
         raise ValueError("--sources / --trajectories choose the sequences: drop --trajectory / --object")
     cases = suite_cases(a.policy, sources=a.sources, trajectories=a.trajectories, env_kwargs=a.env_kwargs)
     res = evaluate_lerobot_suite(a.policy, cases, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir,
                                  mode=a.mode, stage=a.stage, out=a.out)
-    from vividex_envs.lerobot.evaluate import _suite_markdown
-
-    print(_suite_markdown(res))
+    print(suite_markdown(res))
     if res.get("written"):
         print("wrote " + ", ".join(res["written"]))
     return 0

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["evaluate_lerobot", "evaluate_lerobot_suite", "is_lerobot_checkpoint", "load_lerobot_policy",
-           "resolve_checkpoint", "suite_cases"]
+           "resolve_checkpoint", "suite_cases", "suite_markdown"]
 
 
 def resolve_checkpoint(path: str | os.PathLike) -> Path:
@@ -56,8 +56,7 @@ def load_lerobot_policy(path: str | os.PathLike, device: str = "cpu"):
     policy = get_policy_class(cfg.type).from_pretrained(d, config=cfg)
     policy.eval()
     pre, post = make_pre_post_processors(cfg, pretrained_path=str(d))
-    side = json.loads((d / "vividex.json").read_text()) if (d / "vividex.json").is_file() else {}
-    return policy, pre, post, side
+    return policy, pre, post, load_lerobot_policy_sidecar(d)
 
 
 class _PolicyActor:
@@ -100,8 +99,11 @@ def evaluate_lerobot(
     object: str | None = None,
     out: str | os.PathLike | None = None,
     device: str = "cpu",
+    loaded: tuple | None = None,
 ) -> dict[str, Any]:
-    """Evaluate a LeRobot checkpoint; the result has the layout of ``rl.evaluate.evaluate``."""
+    """Evaluate a LeRobot checkpoint; the result has the layout of ``rl.evaluate.evaluate``.
+
+    ``loaded``: ``load_lerobot_policy(checkpoint)``'s result, when the caller already has it."""
     import gymnasium as gym
 
     import vividex_envs  # noqa: F401
@@ -111,7 +113,7 @@ def evaluate_lerobot(
     if int(episodes) <= 0:
         raise ValueError(f"episodes must be positive, got {episodes!r}")
     d = resolve_checkpoint(checkpoint)
-    policy, pre, post, side = load_lerobot_policy(d, device)
+    policy, pre, post, side = loaded if loaded is not None else load_lerobot_policy(d, device)
     kw = _strip(side.get("env_kwargs", {}) if env_kwargs is None else env_kwargs)
     if trajectory is not None:
         kw["trajectory"] = os.fspath(trajectory)
@@ -219,14 +221,15 @@ def evaluate_lerobot_suite(
     """
     from vividex_envs.rl.evaluate import _strip
 
-    rows, results = [], []
+    rows = []
     t0 = time.perf_counter()
+    loaded = load_lerobot_policy(checkpoint, device)  # once: each case resets the policy itself
     for label, kw in cases:
         r = evaluate_lerobot(checkpoint, episodes=episodes, seed=seed, data_dir=data_dir, env_kwargs=_strip(kw),
-                             mode=mode, stage=stage, out=None if out is None else Path(out) / label, device=device)
+                             mode=mode, stage=stage, out=None if out is None else Path(out) / label, device=device,
+                             loaded=loaded)
         m = r["mean"]
         rows.append({"case": label, "object": r["object"], **{k: m.get(k) for k in _SUITE_COLS}})
-        results.append(r)
         print(f"vividex evaluate: {label}: SR10 {m.get('SR10'):.2f} SR3 {m.get('SR3'):.2f}", file=sys.stderr)
     mean = {k: float(np.mean([row[k] for row in rows])) for k in _SUITE_COLS}
     summary = {"policy": str(resolve_checkpoint(checkpoint)), "episodes_per_case": int(episodes), "seed": int(seed),
@@ -235,7 +238,7 @@ def evaluate_lerobot_suite(
         o = Path(out)
         o.mkdir(parents=True, exist_ok=True)
         (o / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
-        (o / "summary.md").write_text(_suite_markdown(summary))
+        (o / "summary.md").write_text(suite_markdown(summary))
         summary["written"] = [str(o / "summary.md"), str(o / "summary.json")]
     return summary
 
@@ -243,7 +246,7 @@ def evaluate_lerobot_suite(
 _SUITE_COLS = ("SR10", "SR5", "SR3", "E_o", "E_h")
 
 
-def _suite_markdown(summary: dict[str, Any]) -> str:
+def suite_markdown(summary: dict[str, Any]) -> str:
     def fmt(k, v):
         return f"{100 * v:.2f} cm" if k in ("E_o", "E_h") else f"{v:.2f}"
 
