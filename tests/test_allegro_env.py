@@ -165,6 +165,44 @@ def test_approach_open_shifts_only_the_approach_fingers(data_dir, hand):
     np.testing.assert_allclose(rel.unwrapped.reference_actions(), 0.0, atol=1e-9)
 
 
+FAST_APPROACH_MUG = "ycb-025_mug-20200820-subject-03-20200820_143304"
+
+
+def test_pregrasp_window_starts_the_episode_after_an_approach_the_arm_cannot_follow(data_dir):
+    """``pregrasp_window=7`` makes the pre-grasp window the last 7 frames up to ``pregrasp_step``:
+    the episode starts there and the manipulation part is unchanged. On the mug sequence whose
+    human palm turns 32-42 deg per 50 ms step early in the approach (the arm's joint speed bound
+    is pi rad/s, 9 deg per step), the zero-residual replay's palm then reaches the pre-grasp pose.
+    Measured (stage 2, seed 0): the full 13-frame window ends far away (pre-grasp check
+    failed, 28 cm); 7 frames end 1.5 cm away."""
+    kw = dict(trajectory=FAST_APPROACH_MUG, mode="test", stage=2, action_mode="relative", residual_scale=0.3,
+              residual_finger_scale=0.75, hand_init="reference", sim={"timestep": 0.005, "substeps": 10},
+              reward={"variant": "sapien", "use_pregrasp_hand_reward": False})
+    runs = {}
+    for w in (0, 7):
+        env = allegro(data_dir, pregrasp_window=w, **kw).unwrapped
+        env.reset(seed=0)
+        ref = env.episode_reference()
+        for _ in range(ref["pregrasp_steps"]):
+            env.step(np.zeros(22))
+        runs[w] = (ref, env.metrics())
+    (full, m_full), (cut, m_cut) = runs[0], runs[7]
+    assert full["pregrasp_steps"] == 13 and cut["pregrasp_steps"] == 7
+    np.testing.assert_allclose(cut["pre_qpos"][:, 6:], full["pre_qpos"][-7:, 6:])  # the same frames' fingers
+    np.testing.assert_allclose(cut["pre_jpos"], full["pre_jpos"][-7:])
+    np.testing.assert_allclose(cut["qpos"][:, 6:], full["qpos"][:, 6:])
+    np.testing.assert_allclose(cut["object_pos"], full["object_pos"])
+    assert m_full["pregrasp_error"] > 0.15 and not m_full["pregrasp_success"], m_full
+    assert m_cut["pregrasp_error"] < 0.05 and m_cut["pregrasp_success"], m_cut
+    # Bad values: Python's check, then Rust's past it.
+    with pytest.raises(ValueError, match="pregrasp_window"):
+        allegro(data_dir, pregrasp_window=-1)
+    with pytest.raises(ValueError, match="pregrasp_window"):
+        allegro(data_dir, pregrasp_window=2.5)
+    with pytest.raises(ValueError, match="pregrasp_window"):
+        _vividex.TaskEnv(data_dir=str(data_dir), hand="allegro", action_mode="twist", task_options={"pregrasp_window": 0})
+
+
 def test_rewards_finite_and_sapien_penalties_negative(data_dir):
     rng = np.random.default_rng(1)
     for variant in ("mujoco", "sapien"):

@@ -143,7 +143,7 @@ fn make_spec(
     Ok(spec)
 }
 
-/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`); `None` values mean the default.
+/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`); `None` values mean the default.
 fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
     let mut o = TaskOptions::default();
     for (k, v) in d.iter() {
@@ -153,7 +153,14 @@ fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
             "particle_radius" => o.particle_radius = v.extract()?,
             "tail_ease_steps" => o.tail_ease_steps = v.extract()?,
             "approach_open" => o.approach_open = v.extract()?,
-            other => return Err(to_py(VividexError::unknown("task option", other, &["particle_count", "particle_radius", "tail_ease_steps", "approach_open"]))),
+            "pregrasp_window" => o.pregrasp_window = v.extract()?,
+            other => {
+                return Err(to_py(VividexError::unknown(
+                    "task option",
+                    other,
+                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window"],
+                )))
+            }
         }
     }
     Ok(o)

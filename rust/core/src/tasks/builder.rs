@@ -216,6 +216,8 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
             (object, Reference::from_trajectory(&t, Some(&root)))
         }
     };
+    let mut reference = reference;
+    apply_pregrasp_window(&mut reference, spec.task_options.pregrasp_window);
     let config = task_config(spec, kind, params, Hand::Adroit);
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
 }
@@ -252,8 +254,17 @@ fn build_allegro_assets(spec: &EnvSpec) -> Result<Assets> {
     if let Some(n) = params.pregrasp_steps {
         reference.start_step = reference.pre_qpos.len().saturating_sub(n);
     }
+    apply_pregrasp_window(&mut reference, spec.task_options.pregrasp_window);
     let config = task_config(spec, kind, params, Hand::Allegro);
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
+}
+
+/// The `pregrasp_window` task option: the window becomes the last `n` pre-grasp frames (all of
+/// them when the reference has fewer); `None` keeps the task's rule.
+fn apply_pregrasp_window(reference: &mut Reference, n: Option<usize>) {
+    if let Some(n) = n {
+        reference.start_step = reference.pre_qpos.len().saturating_sub(n);
+    }
 }
 
 impl Assets {

@@ -32,7 +32,13 @@ pub struct TaskOptions {
     /// All tasks: blend in [0, 1] of the reference's finger targets towards the open hand during
     /// the approach (`TaskConfig::approach_open`; None = 0, upstream).
     pub approach_open: Option<f64>,
+    /// All tasks: length of the pre-grasp window in steps, the last frames up to `pregrasp_step`
+    /// (`Reference::start_step`; None = the task's rule: [MJ] first frame with ARTz > 0, [SP] 15).
+    pub pregrasp_window: Option<usize>,
 }
+
+/// Largest `pregrasp_window` accepted (the longest pre-grasp in the data has 72 frames).
+pub const MAX_PREGRASP_WINDOW: usize = 80;
 
 /// Largest `tail_ease_steps` accepted (a 60-step relocate episode).
 pub const MAX_TAIL_EASE_STEPS: usize = 30;
@@ -49,6 +55,11 @@ impl TaskKind {
         if let Some(b) = options.approach_open {
             if !(0.0..=1.0).contains(&b) {
                 return Err(VividexError::Value(format!("approach_open must lie in [0, 1], got {b}")));
+            }
+        }
+        if let Some(n) = options.pregrasp_window {
+            if !(1..=MAX_PREGRASP_WINDOW).contains(&n) {
+                return Err(VividexError::Value(format!("pregrasp_window must lie in [1, {MAX_PREGRASP_WINDOW}], got {n}")));
             }
         }
         let kind = match name {
