@@ -197,7 +197,7 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
         }
         _ => None,
     };
-    let (object, reference) = match trajectory {
+    let (object, mut reference) = match trajectory {
         Some(t) => {
             let id = object_id.clone().unwrap_or_else(|| t.object_name.clone());
             let object = match data {
@@ -216,7 +216,6 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
             (object, Reference::from_trajectory(&t, Some(&root)))
         }
     };
-    let mut reference = reference;
     apply_pregrasp_window(&mut reference, spec.task_options.pregrasp_window);
     let config = task_config(spec, kind, params, Hand::Adroit);
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
@@ -251,16 +250,14 @@ fn build_allegro_assets(spec: &EnvSpec) -> Result<Assets> {
     Hand::Allegro.adapt_object(&mut object);
     let params = kind.sapien_params();
     let mut reference = Reference::from_trajectory(&t.to_palm_form(&floating)?, Some(&RootFrame { base: rapier3d::na::Isometry3::identity() }));
-    if let Some(n) = params.pregrasp_steps {
-        reference.start_step = reference.pre_qpos.len().saturating_sub(n);
-    }
-    apply_pregrasp_window(&mut reference, spec.task_options.pregrasp_window);
+    apply_pregrasp_window(&mut reference, spec.task_options.pregrasp_window.or(params.pregrasp_steps));
     let config = task_config(spec, kind, params, Hand::Allegro);
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
 }
 
-/// The `pregrasp_window` task option: the window becomes the last `n` pre-grasp frames (all of
-/// them when the reference has fewer); `None` keeps the task's rule.
+/// The pre-grasp window becomes the last `n` pre-grasp frames (all of them when the reference has
+/// fewer): the `pregrasp_window` task option, or the task's fixed window ([SP] 15); `None` keeps
+/// the [MJ] rule of `Reference::from_trajectory`.
 fn apply_pregrasp_window(reference: &mut Reference, n: Option<usize>) {
     if let Some(n) = n {
         reference.start_step = reference.pre_qpos.len().saturating_sub(n);
