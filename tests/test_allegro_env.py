@@ -203,6 +203,61 @@ def test_pregrasp_window_starts_the_episode_after_an_approach_the_arm_cannot_fol
         _vividex.TaskEnv(data_dir=str(data_dir), hand="allegro", action_mode="twist", task_options={"pregrasp_window": 0})
 
 
+NEAR_SINGULAR_CLAMP = "ycb-052_extra_large_clamp-20200820-subject-03-20200820_144829"
+
+
+def test_arm_ik_max_step_keeps_the_arm_reference_continuous_near_the_wrist_singularity(data_dir):
+    """On this clamp sequence the per-reset IK passes near the UR5 wrist singularity (wrist 2 near
+    pi) and the exact solution swings an arm joint by more than 0.5 rad between two reference
+    frames (stage 2, seed 0). ``arm_ik_max_step=0.157`` bounds every frame-to-frame arm change
+    after the first frame; the fingers, the hand points and the object reference are unchanged."""
+    kw = dict(trajectory=NEAR_SINGULAR_CLAMP, mode="test", stage=2, action_mode="relative", pregrasp_window=7)
+    refs = {}
+    for b in (0.0, 0.157):
+        env = allegro(data_dir, arm_ik_max_step=b, **kw).unwrapped
+        env.reset(seed=0)
+        refs[b] = env.episode_reference()
+    steps = {b: np.abs(np.diff(np.concatenate([r["pre_qpos"], r["qpos"]])[:, :6], axis=0)).max(axis=1)
+             for b, r in refs.items()}
+    assert steps[0.0].max() > 0.5, steps[0.0]
+    assert steps[0.157].max() <= 0.157 + 1e-9, steps[0.157]
+    np.testing.assert_allclose(refs[0.157]["pre_qpos"][0], refs[0.0]["pre_qpos"][0])  # the first frame is free
+    for key in ("jpos", "pre_jpos", "object_pos", "goal"):
+        np.testing.assert_allclose(refs[0.157][key], refs[0.0][key])
+    np.testing.assert_allclose(refs[0.157]["qpos"][:, 6:], refs[0.0]["qpos"][:, 6:])
+    # Bad values: Python's check, Rust's past it, and the Adroit hand (no arm IK).
+    for bad in (-0.1, float("nan"), "0.1"):
+        with pytest.raises(ValueError, match="arm_ik_max_step"):
+            allegro(data_dir, arm_ik_max_step=bad)
+    with pytest.raises(ValueError, match="arm_ik_max_step"):
+        _vividex.TaskEnv(data_dir=str(data_dir), hand="allegro", action_mode="twist", task_options={"arm_ik_max_step": 0.0})
+    with pytest.raises(ValueError, match="arm_ik_max_step.*allegro"):
+        gym.make(ENV_ID, data_dir=data_dir, arm_ik_max_step=0.157)
+
+
+def test_pregrasp_success_err_sets_the_pre_grasp_check(data_dir):
+    """The reward option ``pregrasp_success_err`` is the pre-grasp check's radius (upstream 5 cm):
+    the same deterministic replay passes it just above its measured error and fails just below."""
+    kw = dict(trajectory=NEAR_SINGULAR_CLAMP, mode="test", stage=2, action_mode="relative", pregrasp_window=7)
+
+    def replay(**reward):
+        env = allegro(data_dir, reward={"variant": "sapien", **reward}, **kw).unwrapped
+        env.reset(seed=0)
+        for _ in range(env.episode_reference()["pregrasp_steps"]):
+            env.step(np.zeros(22))
+        return env.metrics()
+
+    error = replay()["pregrasp_error"]
+    assert error > 0.005
+    for radius, success in ((error + 0.005, True), (error - 0.005, False)):
+        m = replay(pregrasp_success_err=radius)
+        assert m["pregrasp_error"] == pytest.approx(error)
+        assert m["pregrasp_success"] == success, (radius, m)
+    for bad in (0.0, -0.01, float("inf")):
+        with pytest.raises(ValueError, match="pregrasp_success_err"):
+            allegro(data_dir, reward={"pregrasp_success_err": bad})
+
+
 def test_rewards_finite_and_sapien_penalties_negative(data_dir):
     rng = np.random.default_rng(1)
     for variant in ("mujoco", "sapien"):

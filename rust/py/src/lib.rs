@@ -119,6 +119,15 @@ fn make_spec(
                 "contact_weight" => p.contact_weight = f()?,
                 "lift_bonus" => p.lift_bonus = f()?,
                 "pregrasp_scale" => p.pregrasp_scale = f()?,
+                "pregrasp_success_err" => {
+                    let x = f()?;
+                    if !(x > 0.0 && x.is_finite()) {
+                        return Err(to_py(VividexError::Value(format!(
+                            "reward option pregrasp_success_err must be positive and finite (m), got {x}"
+                        ))));
+                    }
+                    p.pregrasp_success_err = x;
+                }
                 "variant" => {}
                 other => {
                     return Err(to_py(VividexError::unknown(
@@ -127,7 +136,7 @@ fn make_spec(
                         &[
                             "gate_on_contact", "gate_hand_term", "use_pregrasp_hand_reward",
                             "use_manipulation_hand_reward", "hand_weight", "object_weight",
-                            "contact_weight", "lift_bonus", "pregrasp_scale", "variant",
+                            "contact_weight", "lift_bonus", "pregrasp_scale", "pregrasp_success_err", "variant",
                         ],
                     )))
                 }
@@ -143,7 +152,7 @@ fn make_spec(
     Ok(spec)
 }
 
-/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`); `None` values mean the default.
+/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`; Allegro: `arm_ik_max_step`); `None` values mean the default.
 fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
     let mut o = TaskOptions::default();
     for (k, v) in d.iter() {
@@ -154,11 +163,12 @@ fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
             "tail_ease_steps" => o.tail_ease_steps = v.extract()?,
             "approach_open" => o.approach_open = v.extract()?,
             "pregrasp_window" => o.pregrasp_window = v.extract()?,
+            "arm_ik_max_step" => o.arm_ik_max_step = v.extract()?,
             other => {
                 return Err(to_py(VividexError::unknown(
                     "task option",
                     other,
-                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window"],
+                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window", "arm_ik_max_step"],
                 )))
             }
         }

@@ -94,8 +94,36 @@ pub fn solve_pose(
     target: &Isometry3<f64>,
     iterations: usize,
 ) -> (Vec<f64>, f64, f64) {
+    solve_pose_within(robot, q0, body, joints, target, iterations, None)
+}
+
+/// [`solve_pose`] with the joints `joints` kept within `max_step` (rad) of their values in `q0`
+/// when `max_step` is given (projected DLS: each iteration is clipped into that box and the joint
+/// limits). Near a singularity the unbounded solution can swing two joints far in opposite
+/// directions for a small change of the pose (the UR5 wrist with wrist 2 near pi); the bounded one
+/// keeps the joints continuous and leaves a pose error instead.
+pub fn solve_pose_within(
+    robot: &Robot,
+    q0: &[f64],
+    body: usize,
+    joints: Range<usize>,
+    target: &Isometry3<f64>,
+    iterations: usize,
+    max_step: Option<f64>,
+) -> (Vec<f64>, f64, f64) {
     let mut q = q0.to_vec();
-    let limits = robot.joint_limits();
+    let limits: Vec<(f64, f64)> = robot
+        .joint_limits()
+        .iter()
+        .enumerate()
+        .map(|(i, &(lo, hi))| match max_step {
+            Some(m) if joints.contains(&i) => {
+                let a = lo.max(q0[i] - m).min(hi);
+                (a, hi.min(q0[i] + m).max(a))
+            }
+            _ => (lo, hi),
+        })
+        .collect();
     for _ in 0..iterations {
         let pose = robot.forward_kinematics(&q)[body];
         let e = pose_error(&pose, target);
@@ -112,4 +140,39 @@ pub fn solve_pose(
     let e = pose_error(&pose, target);
     let (ep, ew) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
     (q, ep, ew)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ur5_allegro;
+    use std::path::Path;
+
+    #[test]
+    fn bounded_pose_solve_keeps_every_joint_within_its_step() {
+        let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/vividex-data");
+        if !d.is_dir() {
+            return;
+        }
+        let robot = ur5_allegro::load(Some(&d)).unwrap();
+        let palm = robot.body_index(ur5_allegro::PALM_BODY).unwrap();
+        let arm = 0..ur5_allegro::ARM_DOF;
+        let q0 = ur5_allegro::initial_qpos(&robot);
+        // A target 0.6 rad away on every arm joint.
+        let mut q1 = q0.clone();
+        for q in &mut q1[arm.clone()] {
+            *q += 0.6;
+        }
+        let target = robot.forward_kinematics(&q1)[palm];
+        let (free, ep, ew) = solve_pose_within(&robot, &q0, palm, arm.clone(), &target, 300, None);
+        assert!(ep < 1e-3 && ew < 1e-2, "unbounded: {ep} m, {ew} rad");
+        assert!(arm.clone().any(|i| (free[i] - q0[i]).abs() > 0.2));
+        let (bounded, ep_b, _) = solve_pose_within(&robot, &q0, palm, arm.clone(), &target, 300, Some(0.1));
+        for i in arm.clone() {
+            assert!((bounded[i] - q0[i]).abs() <= 0.1 + 1e-12, "joint {i}: {} -> {}", q0[i], bounded[i]);
+        }
+        assert!(ep_b > ep, "the bound leaves a pose error");
+        assert_eq!(bounded[ur5_allegro::ARM_DOF..], q0[ur5_allegro::ARM_DOF..]);
+        assert_eq!(solve_pose(&robot, &q0, palm, arm.clone(), &target, 300).0, free);
+    }
 }

@@ -162,6 +162,7 @@ fn task_config(spec: &EnvSpec, kind: TaskKind, mut params: TaskParams, hand: Han
         sim: spec.sim.clone(),
         grasp_squeeze: spec.grasp_squeeze,
         approach_open: spec.task_options.approach_open.unwrap_or(0.0),
+        arm_ik_max_step: spec.task_options.arm_ik_max_step,
         hand_init: spec.hand_init,
         hand,
     }
@@ -171,6 +172,9 @@ fn task_config(spec: &EnvSpec, kind: TaskKind, mut params: TaskParams, hand: Han
 pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
     if spec.hand == Hand::Allegro {
         return build_allegro_assets(spec);
+    }
+    if spec.task_options.arm_ik_max_step.is_some() {
+        return Err(VividexError::Value("arm_ik_max_step is an option of hand 'allegro' (the Adroit hand has no arm IK)".into()));
     }
     let kind = TaskKind::parse(&spec.task, &spec.task_options)?;
     let params = kind.params();

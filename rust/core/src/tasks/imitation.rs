@@ -124,6 +124,12 @@ pub struct TaskConfig {
     /// targets (the base of the relative actions, what `reference_actions` replays); rewards still
     /// compare with the reference itself.
     pub approach_open: f64,
+    /// UR5 + Allegro: the largest change (rad) of any arm joint from one reference frame to the
+    /// next that the per-reset IK may take ([`palm_form_to_arm`]); `None` = unbounded (every
+    /// frame's palm pose solved exactly). Ours: near the wrist singularity the exact solution
+    /// swings wrist 1 and wrist 3 by up to 2.5 rad in one frame for a palm turn of 11-13 deg, and
+    /// the arm cannot follow (docs/allegro.md, "Session 13").
+    pub arm_ik_max_step: Option<f64>,
     /// Where the hand starts an episode.
     pub hand_init: HandInit,
     /// The robot: the Adroit hand ([MJ]) or the UR5 + Allegro ([SP]).
@@ -324,16 +330,21 @@ fn world_root() -> RootFrame {
 
 /// Replaces the palm-form qpos of an Allegro episode (palm world pose + fingers) by UR5 + Allegro
 /// joints: damped least squares on the palm, warm-started frame to frame from `q_start`
-/// (pre-grasp window, then the manipulation frames). Returns the worst palm position error (m).
-fn palm_form_to_arm(robot: &Robot, palm: usize, q_start: &[f64], episode: &mut EpisodeReference) -> f64 {
+/// (pre-grasp window, then the manipulation frames). With `max_step`, every frame after the first
+/// keeps each arm joint within `max_step` rad of the previous frame's (`ik::solve_pose_within`).
+/// Returns the worst palm position error (m).
+fn palm_form_to_arm(robot: &Robot, palm: usize, q_start: &[f64], episode: &mut EpisodeReference, max_step: Option<f64>) -> f64 {
     let mut q = q_start.to_vec();
     let mut worst = 0.0f64;
     let arm = ur5_allegro::ARM_DOF;
+    let mut first = true;
     for frames in [&mut episode.pre_qpos, &mut episode.qpos] {
         for f in frames.iter_mut() {
             let target = Isometry3::from_parts(Translation3::new(f[0], f[1], f[2]), euler_xyz_intrinsic(f[3], f[4], f[5]));
             q[arm..].copy_from_slice(&f[arm..]);
-            let (sol, ep, _) = ik::solve_pose(robot, &q, palm, 0..arm, &target, 300);
+            let bound = if first { None } else { max_step };
+            first = false;
+            let (sol, ep, _) = ik::solve_pose_within(robot, &q, palm, 0..arm, &target, 300, bound);
             worst = worst.max(ep);
             q = sol;
             f.copy_from_slice(&q);
@@ -436,7 +447,7 @@ impl ImitationTask {
             Hand::Allegro => ur5_allegro::initial_qpos(&self.scene.robot),
         };
         if self.config.hand == Hand::Allegro {
-            palm_form_to_arm(&self.scene.robot, self.hand.tracked[0], &rest, &mut self.episode);
+            palm_form_to_arm(&self.scene.robot, self.hand.tracked[0], &rest, &mut self.episode, self.config.arm_ik_max_step);
         }
 
         self.scene.restore(&self.initial);

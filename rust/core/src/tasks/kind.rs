@@ -35,6 +35,9 @@ pub struct TaskOptions {
     /// All tasks: length of the pre-grasp window in steps, the last frames up to `pregrasp_step`
     /// (`Reference::start_step`; None = the task's rule: [MJ] first frame with ARTz > 0, [SP] 15).
     pub pregrasp_window: Option<usize>,
+    /// UR5 + Allegro: largest arm joint change (rad) per reference frame in the per-reset IK
+    /// (`TaskConfig::arm_ik_max_step`; None = unbounded, as before).
+    pub arm_ik_max_step: Option<f64>,
 }
 
 /// Largest `pregrasp_window` accepted (the longest pre-grasp in the data has 72 frames).
@@ -60,6 +63,11 @@ impl TaskKind {
         if let Some(n) = options.pregrasp_window {
             if !(1..=MAX_PREGRASP_WINDOW).contains(&n) {
                 return Err(VividexError::Value(format!("pregrasp_window must lie in [1, {MAX_PREGRASP_WINDOW}], got {n}")));
+            }
+        }
+        if let Some(m) = options.arm_ik_max_step {
+            if !(m > 0.0 && m.is_finite()) {
+                return Err(VividexError::Value(format!("arm_ik_max_step must be positive and finite (rad), got {m}")));
             }
         }
         let kind = match name {
