@@ -203,6 +203,52 @@ def test_pregrasp_window_starts_the_episode_after_an_approach_the_arm_cannot_fol
         _vividex.TaskEnv(data_dir=str(data_dir), hand="allegro", action_mode="twist", task_options={"pregrasp_window": 0})
 
 
+def test_approach_slowdown_lets_the_arm_follow_the_fast_approach(data_dir):
+    """On the mug ``-143304`` the human's approach moves the palm 5-6 cm per step, the speed-bounded
+    arm reference (``arm_ik_max_step=0.157``) lags it and the hand arrives 5 cm off the reference
+    (stage 2, seed 0, window 10, zero residual).
+    ``approach_slowdown=4`` resamples the 10-frame window to 37 steps (the horizon grows by the 27
+    added), keeps its first and grasp frames and the manipulation part, and the same replay
+    arrives within 2 cm: the pre-grasp check passes."""
+    kw = dict(trajectory=FAST_APPROACH_MUG, mode="test", stage=2, action_mode="relative", pregrasp_window=10,
+              arm_ik_max_step=0.157, residual_scale=0.3, residual_finger_scale=0.75, hand_init="reference",
+              sim={"timestep": 0.005, "substeps": 10}, reward={"variant": "sapien", "use_pregrasp_hand_reward": False})
+    runs = {}
+    for k in (1.0, 4.0):
+        env = allegro(data_dir, approach_slowdown=k, **kw).unwrapped
+        env.reset(seed=0)
+        ref = env.episode_reference()
+        for _ in range(ref["pregrasp_steps"]):
+            env.step(np.zeros(22))
+        runs[k] = (ref, env.horizon, env.metrics())
+    (ref1, h1, m1), (ref4, h4, m4) = runs[1.0], runs[4.0]
+    assert ref1["pregrasp_steps"] == 10 and ref4["pregrasp_steps"] == 37
+    assert h4 == h1 + 27
+    np.testing.assert_allclose(ref4["pre_jpos"][[0, -1]], ref1["pre_jpos"][[0, -1]], atol=1e-9)
+    np.testing.assert_allclose(ref4["pre_qpos"][0], ref1["pre_qpos"][0], atol=1e-5)  # arm joints: per-reset IK
+    np.testing.assert_allclose(ref4["pre_qpos"][-1, 6:], ref1["pre_qpos"][-1, 6:])  # the bounded IK is path-dependent
+    np.testing.assert_allclose(ref4["pre_jpos"][::4], ref1["pre_jpos"], atol=1e-9)  # every 4th step a human frame
+    np.testing.assert_allclose(ref4["jpos"], ref1["jpos"])
+    np.testing.assert_allclose(ref4["object_pos"], ref1["object_pos"])
+    speed = {k: np.linalg.norm(np.diff(r["pre_jpos"][:, 0], axis=0), axis=1).max() for k, (r, _, _) in runs.items()}
+    assert speed[4.0] == pytest.approx(speed[1.0] / 4)
+    assert m1["pregrasp_error"] > 0.04 and not m1["pregrasp_success"], m1
+    assert m4["pregrasp_error"] < 0.02 and m4["pregrasp_success"], m4
+    # Every task and hand takes it: the Adroit relocate's window doubles too.
+    adroit = {k: gym.make(ENV_ID, data_dir=data_dir, mode="test", approach_slowdown=k).unwrapped for k in (1.0, 2.0)}
+    for env in adroit.values():
+        env.reset(seed=0)
+    n = adroit[1.0].episode_reference()["pregrasp_steps"]
+    assert adroit[2.0].episode_reference()["pregrasp_steps"] == 2 * (n - 1) + 1
+    assert adroit[2.0].horizon == adroit[1.0].horizon + n - 1
+    # Bad values: Python's check, then Rust's past it.
+    for bad in (0.5, 9.0, float("nan"), True, "2"):
+        with pytest.raises(ValueError, match="approach_slowdown"):
+            allegro(data_dir, approach_slowdown=bad)
+    with pytest.raises(ValueError, match="approach_slowdown"):
+        _vividex.TaskEnv(data_dir=str(data_dir), hand="allegro", action_mode="twist", task_options={"approach_slowdown": 0.9})
+
+
 NEAR_SINGULAR_CLAMP = "ycb-052_extra_large_clamp-20200820-subject-03-20200820_144829"
 
 

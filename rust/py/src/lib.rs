@@ -152,7 +152,7 @@ fn make_spec(
     Ok(spec)
 }
 
-/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`; Allegro: `arm_ik_max_step`); `None` values mean the default.
+/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`, `approach_slowdown`; Allegro: `arm_ik_max_step`); `None` values mean the default.
 fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
     let mut o = TaskOptions::default();
     for (k, v) in d.iter() {
@@ -164,11 +164,12 @@ fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
             "approach_open" => o.approach_open = v.extract()?,
             "pregrasp_window" => o.pregrasp_window = v.extract()?,
             "arm_ik_max_step" => o.arm_ik_max_step = v.extract()?,
+            "approach_slowdown" => o.approach_slowdown = v.extract()?,
             other => {
                 return Err(to_py(VividexError::unknown(
                     "task option",
                     other,
-                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window", "arm_ik_max_step"],
+                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window", "arm_ik_max_step", "approach_slowdown"],
                 )))
             }
         }

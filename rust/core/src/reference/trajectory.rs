@@ -209,6 +209,37 @@ impl Reference {
         }
     }
 
+    /// Slows the pre-grasp window (frames `start_step..=pregrasp_step`, n of them) by the factor
+    /// `k >= 1`: its joint targets and hand points are resampled by linear interpolation over the
+    /// frame index to `round((n - 1) k) + 1` frames, with the first and the last (the grasp) kept;
+    /// the frames before the window and the manipulation part are unchanged. Returns the number
+    /// of steps added (the task's horizon grows by as many). Ours: the human's approach moves the
+    /// palm 5-6 cm per 50 ms step on some Protocol #2 references, faster than the arm follows, and
+    /// the lagging hand knocks the object (docs/allegro.md, "Session 14").
+    pub fn slow_approach(&mut self, k: f64) -> usize {
+        let s = self.start_step;
+        let n = self.pre_qpos.len() - 1 - s;
+        let m = ((n as f64) * k).round() as usize;
+        if n == 0 || m <= n {
+            return 0;
+        }
+        let lerp_q = |a: &[f64], b: &[f64], f: f64| a.iter().zip(b).map(|(x, y)| x + (y - x) * f).collect::<Vec<_>>();
+        let lerp_j = |a: &[Vector3<f64>], b: &[Vector3<f64>], f: f64| a.iter().zip(b).map(|(x, y)| x + (y - x) * f).collect::<Vec<_>>();
+        let (mut q, mut j) = (Vec::with_capacity(m + 1), Vec::with_capacity(m + 1));
+        for i in 0..=m {
+            let u = i as f64 * n as f64 / m as f64;
+            let a = (u.floor() as usize).min(n - 1);
+            let f = u - a as f64;
+            q.push(lerp_q(&self.pre_qpos[s + a], &self.pre_qpos[s + a + 1], f));
+            j.push(lerp_j(&self.pre_jpos[s + a], &self.pre_jpos[s + a + 1], f));
+        }
+        self.pre_qpos.truncate(s);
+        self.pre_qpos.extend(q);
+        self.pre_jpos.truncate(s);
+        self.pre_jpos.extend(j);
+        m - n
+    }
+
     /// Number of pre-grasp reward steps: `pregrasp_step - start_step + 1`.
     pub fn pregrasp_steps(&self) -> usize {
         self.pre_qpos.len() - self.start_step
@@ -217,5 +248,50 @@ impl Reference {
     /// Manipulation length.
     pub fn manipulation_len(&self) -> usize {
         self.qpos.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reference(pre: usize, start: usize) -> Reference {
+        Reference {
+            object_name: "o".into(),
+            pre_qpos: (0..pre).map(|i| vec![i as f64, 2.0 * i as f64]).collect(),
+            pre_jpos: (0..pre).map(|i| vec![Vector3::new(0.0, 0.0, i as f64)]).collect(),
+            qpos: vec![vec![9.0, 9.0]],
+            jpos: vec![vec![Vector3::zeros()]],
+            object_pos: vec![Vector3::zeros()],
+            object_quat: vec![UnitQuaternion::identity()],
+            start_step: start,
+            source: PathBuf::new(),
+        }
+    }
+
+    #[test]
+    fn slow_approach_resamples_only_the_window_and_keeps_its_ends() {
+        // 10 pre-grasp frames, window = the last 7 (frames 3..=9, 6 intervals), slowed 2x -> 13 frames.
+        let mut r = reference(10, 3);
+        assert_eq!(r.slow_approach(2.0), 6);
+        assert_eq!(r.start_step, 3);
+        assert_eq!(r.pregrasp_steps(), 13);
+        assert_eq!(r.pre_qpos.len(), 3 + 13);
+        assert_eq!(r.pre_qpos[..4], (0..4).map(|i| vec![i as f64, 2.0 * i as f64]).collect::<Vec<_>>()[..]);
+        assert_eq!(r.pre_qpos.last().unwrap(), &vec![9.0, 18.0]);
+        assert_eq!(r.pre_jpos.last().unwrap()[0].z, 9.0);
+        // Half a frame per step: every step moves half as far as the human's.
+        for w in r.pre_qpos[3..].windows(2) {
+            assert!((w[1][0] - w[0][0] - 0.5).abs() < 1e-12);
+            assert!((w[1][1] - w[0][1] - 1.0).abs() < 1e-12);
+        }
+        assert_eq!(r.qpos, vec![vec![9.0, 9.0]]);
+        // k = 1 and a one-frame window leave the reference as it was.
+        let mut r = reference(10, 3);
+        assert_eq!(r.slow_approach(1.0), 0);
+        assert_eq!(r.pre_qpos.len(), 10);
+        let mut r = reference(10, 9);
+        assert_eq!(r.slow_approach(3.0), 0);
+        assert_eq!(r.pre_qpos.len(), 10);
     }
 }

@@ -221,7 +221,9 @@ pub fn build_assets(spec: &EnvSpec) -> Result<Assets> {
         }
     };
     apply_pregrasp_window(&mut reference, spec.task_options.pregrasp_window);
-    let config = task_config(spec, kind, params, Hand::Adroit);
+    let added = spec.task_options.approach_slowdown.map_or(0, |k| reference.slow_approach(k));
+    let mut config = task_config(spec, kind, params, Hand::Adroit);
+    config.params.horizon += added;
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
 }
 
@@ -255,7 +257,9 @@ fn build_allegro_assets(spec: &EnvSpec) -> Result<Assets> {
     let params = kind.sapien_params();
     let mut reference = Reference::from_trajectory(&t.to_palm_form(&floating)?, Some(&RootFrame { base: rapier3d::na::Isometry3::identity() }));
     apply_pregrasp_window(&mut reference, spec.task_options.pregrasp_window.or(params.pregrasp_steps));
-    let config = task_config(spec, kind, params, Hand::Allegro);
+    let added = spec.task_options.approach_slowdown.map_or(0, |k| reference.slow_approach(k));
+    let mut config = task_config(spec, kind, params, Hand::Allegro);
+    config.params.horizon += added;
     Ok(Assets { robot, object, reference: Arc::new(reference), config })
 }
 

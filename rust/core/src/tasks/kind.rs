@@ -38,7 +38,14 @@ pub struct TaskOptions {
     /// UR5 + Allegro: largest arm joint change (rad) per reference frame in the per-reset IK
     /// (`TaskConfig::arm_ik_max_step`; None = unbounded, as before).
     pub arm_ik_max_step: Option<f64>,
+    /// All tasks: factor k >= 1 by which the pre-grasp window is slowed, its frames resampled by
+    /// linear interpolation to `round((n - 1) k) + 1` steps (`Reference::slow_approach`; None = 1,
+    /// the human's pace).
+    pub approach_slowdown: Option<f64>,
 }
+
+/// Largest `approach_slowdown` accepted.
+pub const MAX_APPROACH_SLOWDOWN: f64 = 8.0;
 
 /// Largest `pregrasp_window` accepted (the longest pre-grasp in the data has 72 frames).
 pub const MAX_PREGRASP_WINDOW: usize = 80;
@@ -68,6 +75,11 @@ impl TaskKind {
         if let Some(m) = options.arm_ik_max_step {
             if !(m > 0.0 && m.is_finite()) {
                 return Err(VividexError::Value(format!("arm_ik_max_step must be positive and finite (rad), got {m}")));
+            }
+        }
+        if let Some(k) = options.approach_slowdown {
+            if !(1.0..=MAX_APPROACH_SLOWDOWN).contains(&k) {
+                return Err(VividexError::Value(format!("approach_slowdown must lie in [1, {MAX_APPROACH_SLOWDOWN}], got {k}")));
             }
         }
         let kind = match name {
