@@ -139,6 +139,45 @@ def test_reward_terms_sum_to_reward(data_dir):
         assert k in m
 
 
+def test_qvel_penalty_is_the_clipped_joint_speed_sum_and_the_hold_weight_waits_for_the_hold(data_dir):
+    """``reward={"qvel_penalty": w}`` adds -w sum clip(qvel, -1, 1)^2 over the 30 joints every step;
+    ``hold_qvel_penalty`` adds its weight only after imitation success (stage 2). The other terms
+    are unchanged and sum, with the penalty, to the reward. The can's trained policy drives both
+    envs (same seed, same actions) so that the episode reaches the hold phase."""
+    import json
+    from pathlib import Path
+
+    from stable_baselines3 import PPO
+
+    policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1['005_tomato_soup_can']}.zip"
+    kw = {k: v for k, v in json.loads(policy.with_suffix(".json").read_text())["env_kwargs"].items() if k != "reward"}
+    base = gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **kw, reward={"gate_hand_term": False})
+    pen = gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **kw,
+                   reward={"gate_hand_term": False, "qvel_penalty": 0.05, "hold_qvel_penalty": 0.5})
+    model = PPO.load(policy, device="cpu")
+    obs, _ = pen.reset(seed=0)
+    base.reset(seed=0)
+    stages = set()
+    while True:
+        a = np.clip(model.predict(obs, deterministic=True)[0], -1, 1)
+        obs, r, te, tr, info = pen.step(a)
+        _, rb, _, _, ib = base.step(a)
+        assert ib["reward_penalty"] == 0.0
+        qv = np.asarray(pen.unwrapped._task.proprioception(), np.float64)[30:]
+        w = 0.05 + (0.5 if info["stage"] == 2 else 0.0)
+        assert info["reward_penalty"] == pytest.approx(-w * np.sum(np.clip(qv, -1, 1) ** 2), rel=1e-4, abs=1e-6)
+        assert info["reward_penalty"] < 0
+        assert info["reward_object"] == pytest.approx(ib["reward_object"], abs=1e-12)
+        assert r == pytest.approx(rb + info["reward_penalty"], abs=1e-9)
+        stages.add(int(info["stage"]))
+        if te or tr:
+            break
+    assert stages == {0, 1, 2}, "the episode reaches the hold phase"
+    for key, bad in (("qvel_penalty", -0.1), ("hold_qvel_penalty", float("nan"))):
+        with pytest.raises(ValueError, match=key):
+            real_env(data_dir, reward={key: bad})
+
+
 def test_info_keys(data_dir):
     env = real_env(data_dir)
     env.reset(seed=0)

@@ -258,7 +258,10 @@ class RelocateEnv(gym.Env):
     weights `hand_weight`, `object_weight`, `contact_weight`, `lift_bonus`, `pregrasp_scale`, and
     `pregrasp_success_err`, the radius (m) of the pre-grasp check (default 0.05, [MJ]
     hand_finger_err_thresh; ours: with `approach_open` the opened fingertips sit further from the
-    reference's, docs/allegro.md "Session 13").
+    reference's, docs/allegro.md "Session 13"). `qvel_penalty` w adds `reward_penalty` =
+    -w sum clip(qvel, -1, 1)^2 over the robot joints every step (default 0; the SAPIEN variant's
+    0.01), and `hold_qvel_penalty` adds a further weight in the hold phase only (after imitation
+    success; ours, default 0; docs/results.md "Session 15").
 
     ## Starting State
     Hand at qpos = 0 (forearm at (0, -0.7, 0.2)); object at the reference's first manipulation pose

@@ -203,7 +203,7 @@ pub struct Evaluation {
     pub success: f64,
     /// Arm robots: distance (m) between the palm the drive targets put (FK) and the measured palm.
     pub tracking_error: f64,
-    /// Arm robots: sum of clip(qvel, -1, 1)^2 over the robot joints.
+    /// Sum of clip(qvel, -1, 1)^2 over the robot joints.
     pub qvel_clipped_sq: f64,
 }
 
@@ -788,8 +788,8 @@ impl ImitationTask {
             let targets = self.scene.ctrl();
             let palm = self.hand.tracked[0];
             e.tracking_error = (self.scene.robot.forward_kinematics(targets)[palm].translation.vector - pos(0)).norm();
-            e.qvel_clipped_sq = self.scene.qvel().iter().map(|v| v.clamp(-sapien::QVEL_CLIP, sapien::QVEL_CLIP).powi(2)).sum();
         }
+        e.qvel_clipped_sq = self.scene.qvel().iter().map(|v| v.clamp(-sapien::QVEL_CLIP, sapien::QVEL_CLIP).powi(2)).sum();
         e.robot_object_contact = self.scene.robot_touches_object();
         e.object_table_contact = self.scene.object_touches_table();
         e.goal_distance = (object_pos - self.episode.goal).norm();
@@ -956,11 +956,14 @@ pub fn compute_reward(e: &Evaluation, r: &RewardParams) -> RewardTerms {
             t.hand = r.hand_weight * (-r.hand_err_scale * e.hand_error).exp();
         }
     }
-    t.total = t.pregrasp + t.contact + t.object + t.lift + t.hand;
+    let hold = if e.stage == Stage::Hold as u8 { r.hold_qvel_penalty } else { 0.0 };
+    let qvel_weight = r.qvel_penalty + hold;
+    t.penalty = -qvel_weight * e.qvel_clipped_sq;
+    t.total = t.pregrasp + t.contact + t.object + t.lift + t.hand + t.penalty;
     if r.variant == RewardVariant::Sapien {
         // [SP] (spec section 2): penalties on the arm's tracking error and the joint speeds, every
         // step; every term divided by 10 so that they still sum to the total.
-        t.penalty = -sapien::TRACKING_PENALTY * e.tracking_error.powi(2) - sapien::QVEL_PENALTY * e.qvel_clipped_sq;
+        t.penalty = -sapien::TRACKING_PENALTY * e.tracking_error.powi(2) - qvel_weight * e.qvel_clipped_sq;
         let s = 1.0 / sapien::REWARD_DIVISOR;
         for x in [&mut t.pregrasp, &mut t.contact, &mut t.object, &mut t.lift, &mut t.hand, &mut t.penalty] {
             *x *= s;
@@ -1026,6 +1029,26 @@ mod tests {
         assert!((sp.hand - 4.0 * (-10.0f64 * 0.03).exp() / 10.0).abs() < 1e-12);
         assert!((sp.contact - mj.contact / 10.0).abs() < 1e-15 && (sp.object - mj.object / 10.0).abs() < 1e-12);
         assert!((sp.total - (sp.contact + sp.object + sp.lift + sp.hand + sp.penalty)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn qvel_penalty_joins_the_shared_reward_and_sums_into_the_total() {
+        let e = manipulation_eval();
+        let plain = compute_reward(&e, &RewardParams::default());
+        let r = RewardParams { qvel_penalty: 0.05, ..RewardParams::default() };
+        let pen = compute_reward(&e, &r);
+        assert!((pen.penalty - (-0.05 * 2.0)).abs() < 1e-15);
+        assert!((pen.total - (plain.total - 0.1)).abs() < 1e-12);
+        assert_eq!(pen.object, plain.object);
+        // The SAPIEN preset's weight is the spec's 0.01, and the field overrides it.
+        assert_eq!(RewardParams::sapien().qvel_penalty, 0.01);
+        // The hold-phase weight adds to it in the hold phase only.
+        let r = RewardParams { qvel_penalty: 0.05, hold_qvel_penalty: 0.5, ..RewardParams::default() };
+        assert!((compute_reward(&e, &r).penalty - (-0.05 * 2.0)).abs() < 1e-15);
+        let hold = Evaluation { stage: Stage::Hold as u8, ..manipulation_eval() };
+        assert!((compute_reward(&hold, &r).penalty - (-0.55 * 2.0)).abs() < 1e-15);
+        let sp = compute_reward(&e, &RewardParams { qvel_penalty: 0.0, ..RewardParams::sapien() });
+        assert!((sp.penalty - (-1e3 * 0.01f64.powi(2)) / 10.0).abs() < 1e-15);
     }
 
     #[test]

@@ -42,6 +42,13 @@ pub struct RewardParams {
     /// Ablation switches of [P] Table I: R1 drops the hand reward in pre-grasp, R2 in manipulation.
     pub use_pregrasp_hand_reward: bool,
     pub use_manipulation_hand_reward: bool,
+    /// Weight w of a joint-speed penalty -w sum clip(qvel, -1, 1)^2 over the robot joints, every
+    /// step. [SP] 0.01 ([`sapien::QVEL_PENALTY`]); [MJ] has none (0). Ours: also for the Adroit hand,
+    /// whose policies drift after the reference stops (docs/results.md, "Session 15").
+    pub qvel_penalty: f64,
+    /// Ours: a further weight of the same penalty in the hold phase only (after imitation success,
+    /// the reference frozen at the goal), where a still hand is what keeps the object there. Default 0.
+    pub hold_qvel_penalty: f64,
     /// Which reward: the MuJoCo one ([MJ], default) or the SAPIEN one ([SP], [`RewardParams::sapien`]).
     pub variant: RewardVariant,
 }
@@ -143,6 +150,8 @@ impl Default for RewardParams {
             gate_hand_term: true,
             use_pregrasp_hand_reward: true,
             use_manipulation_hand_reward: true,
+            qvel_penalty: 0.0,
+            hold_qvel_penalty: 0.0,
             variant: RewardVariant::Mujoco,
         }
     }
@@ -156,6 +165,7 @@ impl RewardParams {
         Self {
             gate_hand_term: false,
             object_termination_err: sapien::OBJECT_TERMINATION_ERR,
+            qvel_penalty: sapien::QVEL_PENALTY,
             variant: RewardVariant::Sapien,
             ..Self::default()
         }
