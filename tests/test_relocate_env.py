@@ -144,13 +144,14 @@ def test_qvel_penalty_is_the_clipped_joint_speed_sum_and_the_hold_weight_waits_f
     ``hold_qvel_penalty`` adds its weight only after imitation success (stage 2). The other terms
     are unchanged and sum, with the penalty, to the reward. The can's trained policy drives both
     envs (same seed, same actions) so that the episode reaches the hold phase."""
-    import json
     from pathlib import Path
 
     from stable_baselines3 import PPO
 
+    from vividex_envs.rl.evaluate import load_policy_metadata
+
     policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1['005_tomato_soup_can']}.zip"
-    kw = {k: v for k, v in json.loads(policy.with_suffix(".json").read_text())["env_kwargs"].items() if k != "reward"}
+    kw = {k: v for k, v in load_policy_metadata(policy)["env_kwargs"].items() if k != "reward"}
     base = gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **kw, reward={"gate_hand_term": False})
     pen = gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **kw,
                    reward={"gate_hand_term": False, "qvel_penalty": 0.05, "hold_qvel_penalty": 0.5})
