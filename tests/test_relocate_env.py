@@ -179,6 +179,50 @@ def test_qvel_penalty_is_the_clipped_joint_speed_sum_and_the_hold_weight_waits_f
             real_env(data_dir, reward={key: bad})
 
 
+
+def test_hold_object_speed_penalty_is_the_object_speed_squared_in_the_hold_phase_only(data_dir):
+    """``reward={"hold_object_speed_penalty": w}`` adds -w |v_object|^2 (m/s) to ``reward_penalty``
+    in the hold phase (stage 2) and nothing before it; the penalty is linear in w and leaves the
+    physics alone (the same actions give the same states with w = 50 and w = 100). Its speed agrees
+    with the finite difference of the object's COM over the hold steps."""
+    from pathlib import Path
+
+    from stable_baselines3 import PPO
+
+    from vividex_envs.rl.evaluate import load_policy_metadata
+
+    policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1['005_tomato_soup_can']}.zip"
+    kw = {k: v for k, v in load_policy_metadata(policy)["env_kwargs"].items() if k != "reward"}
+    envs = [gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **kw,
+                     reward={"gate_hand_term": False, "hold_object_speed_penalty": w}) for w in (0.0, 50.0, 100.0)]
+    model = PPO.load(policy, device="cpu")
+    obs = [e.reset(seed=0)[0] for e in envs][1]
+    dt = envs[0].unwrapped._task.control_dt
+    com_prev, hold_speeds, fd_speeds = None, [], []
+    while True:
+        a = np.clip(model.predict(obs, deterministic=True)[0], -1, 1)
+        out = [e.step(a) for e in envs]
+        (_, r0, _, _, i0), (obs, r50, te, tr, i50), (_, r100, _, _, i100) = out
+        assert i0["reward_penalty"] == 0.0
+        np.testing.assert_array_equal(i50["object_com"], i100["object_com"])
+        assert r50 == pytest.approx(r0 + i50["reward_penalty"], abs=1e-9)
+        assert i100["reward_penalty"] == pytest.approx(2.0 * i50["reward_penalty"], rel=1e-9, abs=1e-12)
+        com = np.asarray(i50["object_com"], np.float64)
+        if int(i50["stage"]) == 2:
+            assert i50["reward_penalty"] <= 0.0
+            hold_speeds.append(np.sqrt(-i50["reward_penalty"] / 50.0))
+            fd_speeds.append(np.linalg.norm(com - com_prev) / dt)
+        else:
+            assert i50["reward_penalty"] == 0.0, f"stage {int(i50['stage'])}: no penalty before the hold"
+        com_prev = com
+        if te or tr:
+            break
+    assert len(hold_speeds) >= 3, "the episode reaches the hold phase"
+    assert np.mean(hold_speeds) > 0.0
+    assert np.mean(hold_speeds) == pytest.approx(np.mean(fd_speeds), rel=0.5, abs=0.01)
+    with pytest.raises(ValueError, match="hold_object_speed_penalty"):
+        real_env(data_dir, reward={"hold_object_speed_penalty": -1.0})
+
 def test_info_keys(data_dir):
     env = real_env(data_dir)
     env.reset(seed=0)

@@ -261,7 +261,9 @@ class RelocateEnv(gym.Env):
     reference's, docs/allegro.md "Session 13"). `qvel_penalty` w adds `reward_penalty` =
     -w sum clip(qvel, -1, 1)^2 over the robot joints every step (default 0; the SAPIEN variant's
     0.01), and `hold_qvel_penalty` adds a further weight in the hold phase only (after imitation
-    success; ours, default 0; docs/results.md "Session 15").
+    success; ours, default 0; docs/results.md "Session 15"). `hold_object_speed_penalty` w adds
+    -w |v_object|^2 (m/s) to `reward_penalty` in the hold phase only (ours, default 0;
+    docs/results.md "Session 17").
 
     ## Starting State
     Hand at qpos = 0 (forearm at (0, -0.7, 0.2)); object at the reference's first manipulation pose

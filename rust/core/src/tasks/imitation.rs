@@ -205,6 +205,8 @@ pub struct Evaluation {
     pub tracking_error: f64,
     /// Sum of clip(qvel, -1, 1)^2 over the robot joints.
     pub qvel_clipped_sq: f64,
+    /// Squared linear speed of the object (m^2/s^2); 0 without an object body.
+    pub object_speed_sq: f64,
 }
 
 /// Episode metrics (spec section 7), over the manipulation frames of the episode.
@@ -790,6 +792,7 @@ impl ImitationTask {
             e.tracking_error = (self.scene.robot.forward_kinematics(targets)[palm].translation.vector - pos(0)).norm();
         }
         e.qvel_clipped_sq = self.scene.qvel().iter().map(|v| v.clamp(-sapien::QVEL_CLIP, sapien::QVEL_CLIP).powi(2)).sum();
+        e.object_speed_sq = self.scene.object_velocity().map_or(0.0, |(v, _)| v.norm_squared());
         e.robot_object_contact = self.scene.robot_touches_object();
         e.object_table_contact = self.scene.object_touches_table();
         e.goal_distance = (object_pos - self.episode.goal).norm();
@@ -956,14 +959,17 @@ pub fn compute_reward(e: &Evaluation, r: &RewardParams) -> RewardTerms {
             t.hand = r.hand_weight * (-r.hand_err_scale * e.hand_error).exp();
         }
     }
-    let hold = if e.stage == Stage::Hold as u8 { r.hold_qvel_penalty } else { 0.0 };
+    let in_hold = e.stage == Stage::Hold as u8;
+    let hold = if in_hold { r.hold_qvel_penalty } else { 0.0 };
     let qvel_weight = r.qvel_penalty + hold;
-    t.penalty = -qvel_weight * e.qvel_clipped_sq;
+    // Ours: the object's own speed in the hold phase (docs/results.md, "Session 17").
+    let object_speed_penalty = if in_hold { r.hold_object_speed_penalty * e.object_speed_sq } else { 0.0 };
+    t.penalty = -qvel_weight * e.qvel_clipped_sq - object_speed_penalty;
     t.total = t.pregrasp + t.contact + t.object + t.lift + t.hand + t.penalty;
     if r.variant == RewardVariant::Sapien {
         // [SP] (spec section 2): penalties on the arm's tracking error and the joint speeds, every
         // step; every term divided by 10 so that they still sum to the total.
-        t.penalty = -sapien::TRACKING_PENALTY * e.tracking_error.powi(2) - qvel_weight * e.qvel_clipped_sq;
+        t.penalty = -sapien::TRACKING_PENALTY * e.tracking_error.powi(2) - qvel_weight * e.qvel_clipped_sq - object_speed_penalty;
         let s = 1.0 / sapien::REWARD_DIVISOR;
         for x in [&mut t.pregrasp, &mut t.contact, &mut t.object, &mut t.lift, &mut t.hand, &mut t.penalty] {
             *x *= s;
@@ -1049,6 +1055,22 @@ mod tests {
         assert!((compute_reward(&hold, &r).penalty - (-0.55 * 2.0)).abs() < 1e-15);
         let sp = compute_reward(&e, &RewardParams { qvel_penalty: 0.0, ..RewardParams::sapien() });
         assert!((sp.penalty - (-1e3 * 0.01f64.powi(2)) / 10.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn hold_object_speed_penalty_counts_only_in_the_hold_phase() {
+        let moving = Evaluation { object_speed_sq: 0.04, ..manipulation_eval() };
+        let r = RewardParams { hold_object_speed_penalty: 50.0, ..RewardParams::default() };
+        let plain = compute_reward(&moving, &RewardParams::default());
+        assert_eq!(compute_reward(&moving, &r).penalty, 0.0, "no object-speed penalty before the hold");
+        let hold = Evaluation { stage: Stage::Hold as u8, ..moving.clone() };
+        let pen = compute_reward(&hold, &r);
+        assert!((pen.penalty - (-50.0 * 0.04)).abs() < 1e-12);
+        assert!((pen.total - (compute_reward(&hold, &RewardParams::default()).total - 2.0)).abs() < 1e-12);
+        assert_eq!(pen.object, plain.object);
+        // It adds to the hold-phase joint-speed penalty.
+        let both = RewardParams { hold_qvel_penalty: 0.5, ..r };
+        assert!((compute_reward(&hold, &both).penalty - (-0.5 * 2.0 - 2.0)).abs() < 1e-12);
     }
 
     #[test]

@@ -49,6 +49,10 @@ pub struct RewardParams {
     /// Ours: a further weight of the same penalty in the hold phase only (after imitation success,
     /// the reference frozen at the goal), where a still hand is what keeps the object there. Default 0.
     pub hold_qvel_penalty: f64,
+    /// Ours: weight w of -w |v_object|^2 (m/s) in the hold phase only. The joint-speed penalty
+    /// weighs a root slide's m/s like a hinge's rad/s, and so hardly brakes the slides, which
+    /// carry the mustard bottle off the goal (docs/results.md, "Session 17"). Default 0.
+    pub hold_object_speed_penalty: f64,
     /// Which reward: the MuJoCo one ([MJ], default) or the SAPIEN one ([SP], [`RewardParams::sapien`]).
     pub variant: RewardVariant,
 }
@@ -152,6 +156,7 @@ impl Default for RewardParams {
             use_manipulation_hand_reward: true,
             qvel_penalty: 0.0,
             hold_qvel_penalty: 0.0,
+            hold_object_speed_penalty: 0.0,
             variant: RewardVariant::Mujoco,
         }
     }
