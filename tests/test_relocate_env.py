@@ -179,7 +179,6 @@ def test_qvel_penalty_is_the_clipped_joint_speed_sum_and_the_hold_weight_waits_f
             real_env(data_dir, reward={key: bad})
 
 
-
 def test_hold_object_speed_penalty_is_the_object_speed_squared_in_the_hold_phase_only(data_dir):
     """``reward={"hold_object_speed_penalty": w}`` adds -w |v_object|^2 (m/s) to ``reward_penalty``
     in the hold phase (stage 2) and nothing before it; the penalty is linear in w and leaves the
