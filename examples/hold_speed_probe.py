@@ -3,7 +3,10 @@
 Runs an Adroit state policy (an SB3 zip with its ``.json`` sidecar) deterministically in test
 mode at stage 2. It prints, per phase (0 pre-grasp, 1 manipulation, 2 hold), the mean per step of
 sum clip(qvel, -1, 1)^2 for the root slides, the root hinges and the fingers, and per episode the
-goal distance (cm) over the last 22 steps, every second step.
+goal distance (cm) over the last 22 steps, every second step. Per episode it also splits the
+hold phase's drift (docs/results.md "Session 18"): "hand" is how far the grasp site moves from the
+hold's first step to the last, "slip" how far the object's COM moves relative to the grasp site
+(the observation's grasp site - COM, in the world frame), and "offset" the final COM - goal (cm).
 
 Usage::
 
@@ -42,7 +45,7 @@ def main() -> None:
     speeds: dict[int, list[np.ndarray]] = {0: [], 1: [], 2: []}
     for seed in range(args.episodes):
         obs, _ = env.reset(seed=seed)
-        dist, stages = [], []
+        dist, stages, grasp_com, grasp_goal = [], [], [], []
         while True:
             a = np.clip(model.predict(obs, deterministic=True)[0], -1.0, 1.0)
             obs, _, terminated, truncated, info = env.step(a)
@@ -50,12 +53,21 @@ def main() -> None:
             speeds[int(info["stage"])].append(np.clip(qvel, -1.0, 1.0) ** 2)
             dist.append(100.0 * info["goal_distance"])
             stages.append(int(info["stage"]))
+            o = np.asarray(obs, np.float64)
+            grasp_com.append(o[314:317].copy())  # grasp site - object COM (Adroit layout)
+            grasp_goal.append(o[332:335].copy())  # grasp site - goal
+            offset = o[335:338]  # object COM - goal
             if terminated or truncated:
                 break
         hold = stages.index(2) if 2 in stages else None
         tail = " ".join(f"{d:.1f}" for d in dist[-22::2])
         print(f"seed {seed:3d}  hold from step {hold}  closest {min(dist):.1f} cm at step {int(np.argmin(dist))}"
               f"  final {dist[-1]:.1f} cm  last 22 steps: {tail}")
+        if hold is not None:
+            hand = 100.0 * np.linalg.norm(grasp_goal[-1] - grasp_goal[hold])
+            slip = 100.0 * np.linalg.norm(grasp_com[-1] - grasp_com[hold])
+            off = " ".join(f"{100.0 * x:+.1f}" for x in offset)
+            print(f"          hold drift: hand {hand:.1f} cm, slip {slip:.1f} cm; final offset (x y z) {off} cm")
     print("\nmean per step of sum clip(qvel, -1, 1)^2")
     for phase, rows in speeds.items():
         if rows:
