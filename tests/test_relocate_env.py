@@ -222,6 +222,47 @@ def test_hold_object_speed_penalty_is_the_object_speed_squared_in_the_hold_phase
     with pytest.raises(ValueError, match="hold_object_speed_penalty"):
         real_env(data_dir, reward={"hold_object_speed_penalty": -1.0})
 
+
+def test_hold_approach_penalty_asks_for_a_goal_speed_proportional_to_the_distance(data_dir):
+    """``reward={"hold_approach_penalty": w}`` adds -w |v_object - (goal - x_object) / 0.1 s|^2 to
+    ``reward_penalty`` in the hold phase only, without touching the physics; checked against the
+    finite-difference speed of the object over the hold steps of the can's committed policy."""
+    from pathlib import Path
+
+    from stable_baselines3 import PPO
+
+    from vividex_envs.rl.evaluate import load_policy_metadata
+
+    policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1['005_tomato_soup_can']}.zip"
+    kw = {k: v for k, v in load_policy_metadata(policy)["env_kwargs"].items() if k != "reward"}
+    envs = [gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **kw,
+                     reward={"gate_hand_term": False, "hold_approach_penalty": w}) for w in (0.0, 20.0)]
+    model = PPO.load(policy, device="cpu")
+    obs = [e.reset(seed=0)[0] for e in envs][1]
+    goal = np.asarray(envs[1].unwrapped._task.goal(), np.float64)
+    dt = envs[0].unwrapped._task.control_dt
+    pos_prev, measured, expected = None, [], []
+    while True:
+        a = np.clip(model.predict(obs, deterministic=True)[0], -1, 1)
+        (_, r0, _, _, i0), (obs, r20, te, tr, i20) = [e.step(a) for e in envs]
+        np.testing.assert_array_equal(i0["object_pos"], i20["object_pos"])
+        assert i0["reward_penalty"] == 0.0
+        assert r20 == pytest.approx(r0 + i20["reward_penalty"], abs=1e-9)
+        pos = np.asarray(i20["object_pos"], np.float64)
+        if int(i20["stage"]) == 2:
+            measured.append(-i20["reward_penalty"] / 20.0)
+            expected.append(np.sum(((pos - pos_prev) / dt - (goal - pos) / 0.1) ** 2))
+        else:
+            assert i20["reward_penalty"] == 0.0, f"stage {int(i20['stage'])}: no penalty before the hold"
+        pos_prev = pos
+        if te or tr:
+            break
+    assert len(measured) >= 3, "the episode reaches the hold phase"
+    assert min(measured) > 0.0
+    assert np.mean(measured) == pytest.approx(np.mean(expected), rel=0.3)
+    with pytest.raises(ValueError, match="hold_approach_penalty"):
+        real_env(data_dir, reward={"hold_approach_penalty": -1.0})
+
 def test_info_keys(data_dir):
     env = real_env(data_dir)
     env.reset(seed=0)

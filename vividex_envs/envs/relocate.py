@@ -263,7 +263,9 @@ class RelocateEnv(gym.Env):
     0.01), and `hold_qvel_penalty` adds a further weight in the hold phase only (after imitation
     success; ours, default 0; docs/results.md "Session 15"). `hold_object_speed_penalty` w adds
     -w |v_object|^2 (m/s) to `reward_penalty` in the hold phase only (ours, default 0;
-    docs/results.md "Session 17").
+    docs/results.md "Session 17"). `hold_approach_penalty` w adds -w |v_object - (goal -
+    x_object) / 0.1 s|^2 there: a goal approach at a speed proportional to the distance, which
+    stops at the goal instead of overshooting it (ours, default 0; docs/results.md "Session 19").
 
     ## Starting State
     Hand at qpos = 0 (forearm at (0, -0.7, 0.2)); object at the reference's first manipulation pose

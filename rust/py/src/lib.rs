@@ -128,7 +128,7 @@ fn make_spec(
                     }
                     p.pregrasp_success_err = x;
                 }
-                "qvel_penalty" | "hold_qvel_penalty" | "hold_object_speed_penalty" => {
+                "qvel_penalty" | "hold_qvel_penalty" | "hold_object_speed_penalty" | "hold_approach_penalty" => {
                     let x = f()?;
                     if !(x >= 0.0 && x.is_finite()) {
                         return Err(to_py(VividexError::Value(format!(
@@ -138,7 +138,8 @@ fn make_spec(
                     match key.as_str() {
                         "qvel_penalty" => p.qvel_penalty = x,
                         "hold_qvel_penalty" => p.hold_qvel_penalty = x,
-                        _ => p.hold_object_speed_penalty = x,
+                        "hold_object_speed_penalty" => p.hold_object_speed_penalty = x,
+                        _ => p.hold_approach_penalty = x,
                     }
                 }
                 "variant" => {}
@@ -150,7 +151,7 @@ fn make_spec(
                             "gate_on_contact", "gate_hand_term", "use_pregrasp_hand_reward",
                             "use_manipulation_hand_reward", "hand_weight", "object_weight",
                             "contact_weight", "lift_bonus", "pregrasp_scale", "pregrasp_success_err", "qvel_penalty",
-                            "hold_qvel_penalty", "hold_object_speed_penalty", "variant",
+                            "hold_qvel_penalty", "hold_object_speed_penalty", "hold_approach_penalty", "variant",
                         ],
                     )))
                 }

@@ -7,7 +7,7 @@
 
 use super::arm_action::{ArmActionMode, ArmHandAction, DEFAULT_RELATIVE_BOUNDS, MAX_ANGULAR_SPEED, MAX_LINEAR_SPEED};
 use super::kind::{TaskKind, TaskScene};
-use super::params::{sapien, RewardParams, RewardVariant, TaskParams, DEFAULT_RESIDUAL_FINGER_SCALE, DEFAULT_RESIDUAL_SCALE, SQUEEZE_JOINTS};
+use super::params::{sapien, RewardParams, RewardVariant, TaskParams, HOLD_APPROACH_TIME, DEFAULT_RESIDUAL_FINGER_SCALE, DEFAULT_RESIDUAL_SCALE, SQUEEZE_JOINTS};
 use crate::error::{Result, VividexError};
 use crate::math::{euler_xyz_intrinsic, rot_z};
 use crate::model::hand::Hand;
@@ -207,6 +207,9 @@ pub struct Evaluation {
     pub qvel_clipped_sq: f64,
     /// Squared linear speed of the object (m^2/s^2); 0 without an object body.
     pub object_speed_sq: f64,
+    /// |v_object - (goal - x_object) / tau|^2 (m^2/s^2), tau = [`HOLD_APPROACH_TIME`]; 0 without
+    /// an object body.
+    pub approach_error_sq: f64,
 }
 
 /// Episode metrics (spec section 7), over the manipulation frames of the episode.
@@ -796,6 +799,9 @@ impl ImitationTask {
         e.robot_object_contact = self.scene.robot_touches_object();
         e.object_table_contact = self.scene.object_touches_table();
         e.goal_distance = (object_pos - self.episode.goal).norm();
+        e.approach_error_sq = self.scene.object_velocity().map_or(0.0, |(v, _)| {
+            (v - (self.episode.goal - object_pos) / HOLD_APPROACH_TIME).norm_squared()
+        });
         match stage {
             Stage::PreGrasp => {
                 let k = t.saturating_sub(1).min(p - 1);
@@ -962,8 +968,13 @@ pub fn compute_reward(e: &Evaluation, r: &RewardParams) -> RewardTerms {
     let in_hold = e.stage == Stage::Hold as u8;
     let hold = if in_hold { r.hold_qvel_penalty } else { 0.0 };
     let qvel_weight = r.qvel_penalty + hold;
-    // Ours: the object's own speed in the hold phase (docs/results.md, "Session 17").
-    let object_speed_penalty = if in_hold { r.hold_object_speed_penalty * e.object_speed_sq } else { 0.0 };
+    // Ours: the object's own speed and its goal approach in the hold phase (docs/results.md,
+    // "Session 17" and "Session 19").
+    let object_speed_penalty = if in_hold {
+        r.hold_object_speed_penalty * e.object_speed_sq + r.hold_approach_penalty * e.approach_error_sq
+    } else {
+        0.0
+    };
     t.penalty = -qvel_weight * e.qvel_clipped_sq - object_speed_penalty;
     t.total = t.pregrasp + t.contact + t.object + t.lift + t.hand + t.penalty;
     if r.variant == RewardVariant::Sapien {
@@ -1071,6 +1082,17 @@ mod tests {
         // It adds to the hold-phase joint-speed penalty.
         let both = RewardParams { hold_qvel_penalty: 0.5, ..r };
         assert!((compute_reward(&hold, &both).penalty - (-0.5 * 2.0 - 2.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn hold_approach_penalty_counts_only_in_the_hold_phase_and_adds_to_the_speed_penalty() {
+        let moving = Evaluation { object_speed_sq: 0.04, approach_error_sq: 0.09, ..manipulation_eval() };
+        let r = RewardParams { hold_approach_penalty: 20.0, ..RewardParams::default() };
+        assert_eq!(compute_reward(&moving, &r).penalty, 0.0, "no approach penalty before the hold");
+        let hold = Evaluation { stage: Stage::Hold as u8, ..moving.clone() };
+        assert!((compute_reward(&hold, &r).penalty - (-20.0 * 0.09)).abs() < 1e-12);
+        let both = RewardParams { hold_object_speed_penalty: 50.0, ..r };
+        assert!((compute_reward(&hold, &both).penalty - (-50.0 * 0.04 - 20.0 * 0.09)).abs() < 1e-12);
     }
 
     #[test]
