@@ -179,11 +179,9 @@ def test_qvel_penalty_is_the_clipped_joint_speed_sum_and_the_hold_weight_waits_f
             real_env(data_dir, reward={key: bad})
 
 
-def test_hold_object_speed_penalty_is_the_object_speed_squared_in_the_hold_phase_only(data_dir):
-    """``reward={"hold_object_speed_penalty": w}`` adds -w |v_object|^2 (m/s) to ``reward_penalty``
-    in the hold phase (stage 2) and nothing before it; the penalty is linear in w and leaves the
-    physics alone (the same actions give the same states with w = 50 and w = 100). Its speed agrees
-    with the finite difference of the object's COM over the hold steps."""
+def _can_policy_and_envs(data_dir, rewards):
+    """The can's committed policy, and one stage 2 test env per reward dict, each with the
+    policy's own kwargs but that reward."""
     from pathlib import Path
 
     from stable_baselines3 import PPO
@@ -192,9 +190,17 @@ def test_hold_object_speed_penalty_is_the_object_speed_squared_in_the_hold_phase
 
     policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1['005_tomato_soup_can']}.zip"
     kw = {k: v for k, v in load_policy_metadata(policy)["env_kwargs"].items() if k != "reward"}
-    envs = [gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **kw,
-                     reward={"gate_hand_term": False, "hold_object_speed_penalty": w}) for w in (0.0, 50.0, 100.0)]
-    model = PPO.load(policy, device="cpu")
+    envs = [gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **kw, reward=r) for r in rewards]
+    return PPO.load(policy, device="cpu"), envs
+
+
+def test_hold_object_speed_penalty_is_the_object_speed_squared_in_the_hold_phase_only(data_dir):
+    """``reward={"hold_object_speed_penalty": w}`` adds -w |v_object|^2 (m/s) to ``reward_penalty``
+    in the hold phase (stage 2) and nothing before it; the penalty is linear in w and leaves the
+    physics alone (the same actions give the same states with w = 50 and w = 100). Its speed agrees
+    with the finite difference of the object's COM over the hold steps."""
+    model, envs = _can_policy_and_envs(data_dir, [{"gate_hand_term": False, "hold_object_speed_penalty": w}
+                                                  for w in (0.0, 50.0, 100.0)])
     obs = [e.reset(seed=0)[0] for e in envs][1]
     dt = envs[0].unwrapped._task.control_dt
     com_prev, hold_speeds, fd_speeds = None, [], []
@@ -227,17 +233,8 @@ def test_hold_approach_penalty_asks_for_a_goal_speed_proportional_to_the_distanc
     """``reward={"hold_approach_penalty": w}`` adds -w |v_object - (goal - x_object) / 0.1 s|^2 to
     ``reward_penalty`` in the hold phase only, without touching the physics; checked against the
     finite-difference speed of the object over the hold steps of the can's committed policy."""
-    from pathlib import Path
-
-    from stable_baselines3 import PPO
-
-    from vividex_envs.rl.evaluate import load_policy_metadata
-
-    policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1['005_tomato_soup_can']}.zip"
-    kw = {k: v for k, v in load_policy_metadata(policy)["env_kwargs"].items() if k != "reward"}
-    envs = [gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **kw,
-                     reward={"gate_hand_term": False, "hold_approach_penalty": w}) for w in (0.0, 20.0)]
-    model = PPO.load(policy, device="cpu")
+    model, envs = _can_policy_and_envs(data_dir, [{"gate_hand_term": False, "hold_approach_penalty": w}
+                                                  for w in (0.0, 20.0)])
     obs = [e.reset(seed=0)[0] for e in envs][1]
     goal = np.asarray(envs[1].unwrapped._task.goal(), np.float64)
     dt = envs[0].unwrapped._task.control_dt
