@@ -795,11 +795,13 @@ impl ImitationTask {
             e.tracking_error = (self.scene.robot.forward_kinematics(targets)[palm].translation.vector - pos(0)).norm();
         }
         e.qvel_clipped_sq = self.scene.qvel().iter().map(|v| v.clamp(-sapien::QVEL_CLIP, sapien::QVEL_CLIP).powi(2)).sum();
-        e.object_speed_sq = self.scene.object_velocity().map_or(0.0, |(v, _)| v.norm_squared());
+        // One read of the object's linear velocity feeds both hold-phase speed terms.
+        let object_velocity = self.scene.object_velocity().map(|(v, _)| v);
+        e.object_speed_sq = object_velocity.map_or(0.0, |v| v.norm_squared());
         e.robot_object_contact = self.scene.robot_touches_object();
         e.object_table_contact = self.scene.object_touches_table();
         e.goal_distance = (object_pos - self.episode.goal).norm();
-        e.approach_error_sq = self.scene.object_velocity().map_or(0.0, |(v, _)| {
+        e.approach_error_sq = object_velocity.map_or(0.0, |v| {
             (v - (self.episode.goal - object_pos) / HOLD_APPROACH_TIME).norm_squared()
         });
         match stage {
