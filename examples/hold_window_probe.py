@@ -1,0 +1,67 @@
+"""How many steps each test episode leaves for the hold phase, and what a short hold costs SR3.
+
+Imitation success is judged once, at the last frame of the episode's augmented reference (pre-grasp
+window + manipulation frames up to the lift, then the tail to the goal, eased over
+``tail_ease_steps``); the hold phase runs from there to the fixed horizon (relocate: 60 steps).
+A goal farther from the lift point lengthens the tail and shortens the hold. This script resets
+the policy's env for the seeds of an evaluation (no stepping), reads each episode's reference
+length, and splits the evaluation's per-episode CSV (from ``vividex evaluate ... --out``) by the
+hold steps left (docs/results.md "Session 20").
+
+    python examples/hold_window_probe.py policies/relocate/<seq>.zip docs/eval_<name>.csv --data ../shared/vividex-data
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def hold_steps_left(policy: str, data: str | None, seeds: list[int]) -> tuple[np.ndarray, int]:
+    """Per seed, the horizon minus the augmented reference's length (pre-grasp + manipulation frames)."""
+    import gymnasium as gym
+
+    import vividex_envs  # noqa: F401 (registers the envs)
+    from vividex_envs.rl.evaluate import load_policy_metadata
+
+    meta = load_policy_metadata(policy)
+    kw = {k: v for k, v in meta["env_kwargs"].items() if v is not None}
+    env = gym.make(meta.get("env_id", "ViViDex-Relocate-v0"), data_dir=data, mode="test", **kw)
+    env.unwrapped.set_stage(int(meta.get("stage", 2)))
+    horizon = int(env.unwrapped._task.horizon)
+    left = []
+    for s in seeds:
+        env.reset(seed=s)
+        ref = env.unwrapped.episode_reference()
+        left.append(horizon - int(ref["pregrasp_steps"]) - len(ref["object_pos"]))
+    env.close()
+    return np.asarray(left), horizon
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("policy")
+    ap.add_argument("eval_csv", help="per-episode CSV of `vividex evaluate --out`")
+    ap.add_argument("--data", default=None, help="data directory (default: $VIVIDEX_DATA)")
+    a = ap.parse_args()
+    import pandas as pd
+
+    d = pd.read_csv(a.eval_csv)
+    left, horizon = hold_steps_left(a.policy, a.data, [int(s) for s in d["seed"]])
+    dist = d["final_goal_distance"].to_numpy()
+    cut = int(np.median(left))
+    print(f"hold steps left of {horizon}: mean {left.mean():.1f}, min {left.min()}, max {left.max()}")
+    print("| episodes | count | SR10 | SR5 | SR3 | mean final distance (cm) |")
+    print("|---|---|---|---|---|---|")
+    for name, m in ((f"hold steps < {cut}", left < cut), (f"hold steps >= {cut}", left >= cut),
+                    ("all", np.ones_like(left, bool))):
+        if m.sum() == 0:
+            continue
+        x = dist[m]
+        print(f"| {name} | {m.sum()} | {(x < 0.10).mean():.2f} | {(x < 0.05).mean():.2f} | {(x < 0.03).mean():.2f} "
+              f"| {100 * x.mean():.2f} |")
+
+
+if __name__ == "__main__":
+    main()
