@@ -16,19 +16,12 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+from reach_probe import policy_test_env, print_split  # the sibling script in examples/
 
 
 def hold_steps_left(policy: str, data: str | None, seeds: list[int]) -> tuple[np.ndarray, int]:
     """Per seed, the horizon minus the augmented reference's length (pre-grasp + manipulation frames)."""
-    import gymnasium as gym
-
-    import vividex_envs  # noqa: F401 (registers the envs)
-    from vividex_envs.rl.evaluate import load_policy_metadata
-
-    meta = load_policy_metadata(policy)
-    kw = {k: v for k, v in meta["env_kwargs"].items() if v is not None}
-    env = gym.make(meta.get("env_id", "ViViDex-Relocate-v0"), data_dir=data, mode="test", **kw)
-    env.unwrapped.set_stage(int(meta.get("stage", 2)))
+    env = policy_test_env(policy, data)
     horizon = int(env.unwrapped._task.horizon)
     left = []
     for s in seeds:
@@ -52,15 +45,8 @@ def main() -> None:
     dist = d["final_goal_distance"].to_numpy()
     cut = int(np.median(left))
     print(f"hold steps left of {horizon}: mean {left.mean():.1f}, min {left.min()}, max {left.max()}")
-    print("| episodes | count | SR10 | SR5 | SR3 | mean final distance (cm) |")
-    print("|---|---|---|---|---|---|")
-    for name, m in ((f"hold steps < {cut}", left < cut), (f"hold steps >= {cut}", left >= cut),
-                    ("all", np.ones_like(left, bool))):
-        if m.sum() == 0:
-            continue
-        x = dist[m]
-        print(f"| {name} | {m.sum()} | {(x < 0.10).mean():.2f} | {(x < 0.05).mean():.2f} | {(x < 0.03).mean():.2f} "
-              f"| {100 * x.mean():.2f} |")
+    print_split(dist, [(f"hold steps < {cut}", left < cut), (f"hold steps >= {cut}", left >= cut),
+                       ("all", np.ones_like(left, bool))])
 
 
 if __name__ == "__main__":

@@ -18,8 +18,8 @@ import argparse
 import numpy as np
 
 
-def reference_root_overshoot(policy: str, data: str | None, seeds: list[int]) -> np.ndarray:
-    """Per seed, how far (m) the reference's root slides go past their range (<= 0: inside), per axis."""
+def policy_test_env(policy: str, data: str | None):
+    """The env a policy was trained on (its ``.json`` sidecar), in test mode at its stage."""
     import gymnasium as gym
 
     import vividex_envs  # noqa: F401 (registers the envs)
@@ -29,6 +29,24 @@ def reference_root_overshoot(policy: str, data: str | None, seeds: list[int]) ->
     kw = {k: v for k, v in meta["env_kwargs"].items() if v is not None}
     env = gym.make(meta.get("env_id", "ViViDex-Relocate-v0"), data_dir=data, mode="test", **kw)
     env.unwrapped.set_stage(int(meta.get("stage", 2)))
+    return env
+
+
+def print_split(dist: np.ndarray, rows: list[tuple[str, np.ndarray]]) -> None:
+    """A markdown table of SR10 / SR5 / SR3 and the mean final distance per named episode mask."""
+    print("| episodes | count | SR10 | SR5 | SR3 | mean final distance (cm) |")
+    print("|---|---|---|---|---|---|")
+    for name, m in rows:
+        if m.sum() == 0:
+            continue
+        x = dist[m]
+        print(f"| {name} | {m.sum()} | {(x < 0.10).mean():.2f} | {(x < 0.05).mean():.2f} | {(x < 0.03).mean():.2f} "
+              f"| {100 * x.mean():.2f} |")
+
+
+def reference_root_overshoot(policy: str, data: str | None, seeds: list[int]) -> np.ndarray:
+    """Per seed, how far (m) the reference's root slides go past their range (<= 0: inside), per axis."""
+    env = policy_test_env(policy, data)
     from vividex_envs._vividex import robot_info
 
     # The root slides' ranges from the model (ARTx +-0.25, ARTy +-0.2, ARTz [-0.3, 0.5] m).
@@ -56,15 +74,8 @@ def main() -> None:
     over = reference_root_overshoot(a.policy, a.data, [int(s) for s in d["seed"]])
     outside = (over > 0).any(axis=1)
     dist = d["final_goal_distance"].to_numpy()
-    print("| episodes | count | SR10 | SR5 | SR3 | mean final distance (cm) |")
-    print("|---|---|---|---|---|---|")
-    for name, m in (("reference root inside its range", ~outside), ("reference root outside its range", outside),
-                    ("all", np.ones_like(outside))):
-        if m.sum() == 0:
-            continue
-        x = dist[m]
-        print(f"| {name} | {m.sum()} | {(x < 0.10).mean():.2f} | {(x < 0.05).mean():.2f} | {(x < 0.03).mean():.2f} "
-              f"| {100 * x.mean():.2f} |")
+    print_split(dist, [("reference root inside its range", ~outside), ("reference root outside its range", outside),
+                       ("all", np.ones_like(outside))])
     print(f"\nlargest overshoot per axis (x, y, z), m: {np.round(over.max(0), 3).tolist()}")
 
 
