@@ -230,35 +230,48 @@ def test_hold_object_speed_penalty_is_the_object_speed_squared_in_the_hold_phase
 
 
 def test_hold_approach_penalty_asks_for_a_goal_speed_proportional_to_the_distance(data_dir):
-    """``reward={"hold_approach_penalty": w}`` adds -w |v_object - (goal - x_object) / 0.1 s|^2 to
-    ``reward_penalty`` in the hold phase only, without touching the physics; checked against the
-    finite-difference speed of the object over the hold steps of the can's committed policy."""
-    model, envs = _can_policy_and_envs(data_dir, [{"gate_hand_term": False, "hold_approach_penalty": w}
-                                                  for w in (0.0, 20.0)])
+    """``reward={"hold_approach_penalty": w}`` adds -w |v_object - (goal - x_object) / tau|^2 to
+    ``reward_penalty`` in the hold phase only, without touching the physics (tau 0.1 s, or
+    ``hold_approach_time``); checked against the finite-difference speed of the object over the
+    hold steps of the can's committed policy."""
+    taus = (0.1, 0.05)
+    model, envs = _can_policy_and_envs(data_dir, [{"gate_hand_term": False, "hold_approach_penalty": 0.0},
+                                                  {"gate_hand_term": False, "hold_approach_penalty": 20.0},
+                                                  {"gate_hand_term": False, "hold_approach_penalty": 20.0,
+                                                   "hold_approach_time": taus[1]}])
     obs = [e.reset(seed=0)[0] for e in envs][1]
     goal = np.asarray(envs[1].unwrapped._task.goal(), np.float64)
     dt = envs[0].unwrapped._task.control_dt
-    pos_prev, measured, expected = None, [], []
+    pos_prev, measured, expected = None, ([], []), ([], [])
     while True:
         a = np.clip(model.predict(obs, deterministic=True)[0], -1, 1)
-        (_, r0, _, _, i0), (obs, r20, te, tr, i20) = [e.step(a) for e in envs]
+        (_, r0, _, _, i0), (obs, r20, te, tr, i20), (_, r_tau, _, _, i_tau) = [e.step(a) for e in envs]
         np.testing.assert_array_equal(i0["object_pos"], i20["object_pos"])
+        np.testing.assert_array_equal(i0["object_pos"], i_tau["object_pos"])
         assert i0["reward_penalty"] == 0.0
         assert r20 == pytest.approx(r0 + i20["reward_penalty"], abs=1e-9)
+        assert r_tau == pytest.approx(r0 + i_tau["reward_penalty"], abs=1e-9)
         pos = np.asarray(i20["object_pos"], np.float64)
         if int(i20["stage"]) == 2:
-            measured.append(-i20["reward_penalty"] / 20.0)
-            expected.append(np.sum(((pos - pos_prev) / dt - (goal - pos) / 0.1) ** 2))
+            for k, (info, tau) in enumerate(zip((i20, i_tau), taus)):
+                measured[k].append(-info["reward_penalty"] / 20.0)
+                expected[k].append(np.sum(((pos - pos_prev) / dt - (goal - pos) / tau) ** 2))
         else:
-            assert i20["reward_penalty"] == 0.0, f"stage {int(i20['stage'])}: no penalty before the hold"
+            assert i20["reward_penalty"] == i_tau["reward_penalty"] == 0.0, \
+                f"stage {int(i20['stage'])}: no penalty before the hold"
         pos_prev = pos
         if te or tr:
             break
-    assert len(measured) >= 3, "the episode reaches the hold phase"
-    assert min(measured) > 0.0
-    assert np.mean(measured) == pytest.approx(np.mean(expected), rel=0.3)
+    assert len(measured[0]) >= 3, "the episode reaches the hold phase"
+    for k in range(2):
+        assert min(measured[k]) > 0.0
+        assert np.mean(measured[k]) == pytest.approx(np.mean(expected[k]), rel=0.3)
+    assert np.mean(measured[1]) > np.mean(measured[0]), "a shorter tau asks for a faster approach"
     with pytest.raises(ValueError, match="hold_approach_penalty"):
         real_env(data_dir, reward={"hold_approach_penalty": -1.0})
+    for bad in (0.0, -0.1, float("inf")):
+        with pytest.raises(ValueError, match="hold_approach_time"):
+            real_env(data_dir, reward={"hold_approach_time": bad})
 
 def test_info_keys(data_dir):
     env = real_env(data_dir)

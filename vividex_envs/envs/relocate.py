@@ -264,8 +264,9 @@ class RelocateEnv(gym.Env):
     success; ours, default 0; docs/results.md "Session 15"). `hold_object_speed_penalty` w adds
     -w |v_object|^2 (m/s) to `reward_penalty` in the hold phase only (ours, default 0;
     docs/results.md "Session 17"). `hold_approach_penalty` w adds -w |v_object - (goal -
-    x_object) / 0.1 s|^2 there: a goal approach at a speed proportional to the distance, which
-    stops at the goal instead of overshooting it (ours, default 0; docs/results.md "Session 19").
+    x_object) / tau|^2 there: a goal approach at a speed proportional to the distance, which
+    stops at the goal instead of overshooting it (ours, default 0; docs/results.md "Session 19");
+    `hold_approach_time` sets tau (s, default 0.1 = 4 control steps; docs/results.md "Session 21").
 
     ## Starting State
     Hand at qpos = 0 (forearm at (0, -0.7, 0.2)); object at the reference's first manipulation pose

@@ -128,6 +128,15 @@ fn make_spec(
                     }
                     p.pregrasp_success_err = x;
                 }
+                "hold_approach_time" => {
+                    let x = f()?;
+                    if !(x > 0.0 && x.is_finite()) {
+                        return Err(to_py(VividexError::Value(format!(
+                            "reward option hold_approach_time must be positive and finite (s), got {x}"
+                        ))));
+                    }
+                    p.hold_approach_time = x;
+                }
                 "qvel_penalty" | "hold_qvel_penalty" | "hold_object_speed_penalty" | "hold_approach_penalty" => {
                     let x = f()?;
                     if !(x >= 0.0 && x.is_finite()) {
@@ -151,7 +160,8 @@ fn make_spec(
                             "gate_on_contact", "gate_hand_term", "use_pregrasp_hand_reward",
                             "use_manipulation_hand_reward", "hand_weight", "object_weight",
                             "contact_weight", "lift_bonus", "pregrasp_scale", "pregrasp_success_err", "qvel_penalty",
-                            "hold_qvel_penalty", "hold_object_speed_penalty", "hold_approach_penalty", "variant",
+                            "hold_qvel_penalty", "hold_object_speed_penalty", "hold_approach_penalty",
+                            "hold_approach_time", "variant",
                         ],
                     )))
                 }

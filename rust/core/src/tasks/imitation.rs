@@ -7,7 +7,7 @@
 
 use super::arm_action::{ArmActionMode, ArmHandAction, DEFAULT_RELATIVE_BOUNDS, MAX_ANGULAR_SPEED, MAX_LINEAR_SPEED};
 use super::kind::{TaskKind, TaskScene};
-use super::params::{sapien, RewardParams, RewardVariant, TaskParams, HOLD_APPROACH_TIME, DEFAULT_RESIDUAL_FINGER_SCALE, DEFAULT_RESIDUAL_SCALE, SQUEEZE_JOINTS};
+use super::params::{sapien, RewardParams, RewardVariant, TaskParams, DEFAULT_RESIDUAL_FINGER_SCALE, DEFAULT_RESIDUAL_SCALE, SQUEEZE_JOINTS};
 use crate::error::{Result, VividexError};
 use crate::math::{euler_xyz_intrinsic, rot_z};
 use crate::model::hand::Hand;
@@ -207,7 +207,7 @@ pub struct Evaluation {
     pub qvel_clipped_sq: f64,
     /// Squared linear speed of the object (m^2/s^2); 0 without an object body.
     pub object_speed_sq: f64,
-    /// |v_object - (goal - x_object) / tau|^2 (m^2/s^2), tau = [`HOLD_APPROACH_TIME`]; 0 without
+    /// |v_object - (goal - x_object) / tau|^2 (m^2/s^2), tau = [`RewardParams::hold_approach_time`]; 0 without
     /// an object body.
     pub approach_error_sq: f64,
 }
@@ -802,7 +802,7 @@ impl ImitationTask {
         e.object_table_contact = self.scene.object_touches_table();
         e.goal_distance = (object_pos - self.episode.goal).norm();
         e.approach_error_sq = object_velocity.map_or(0.0, |v| {
-            (v - (self.episode.goal - object_pos) / HOLD_APPROACH_TIME).norm_squared()
+            (v - (self.episode.goal - object_pos) / self.config.reward.hold_approach_time).norm_squared()
         });
         match stage {
             Stage::PreGrasp => {

@@ -5,8 +5,8 @@
 
 use crate::reference::augment::{TailMode, TailParams};
 
-/// Ours: the time constant tau (s) of the goal approach [`RewardParams::hold_approach_penalty`]
-/// asks for: v = (goal - x) / tau, 4 control steps of the Adroit scene (40 Hz), so that the
+/// Ours: the default time constant tau (s, [`RewardParams::hold_approach_time`]) of the goal
+/// approach [`RewardParams::hold_approach_penalty`] asks for: v = (goal - x) / tau, 4 control steps of the Adroit scene (40 Hz), so that the
 /// 1-3 cm left when the hold starts close within its 13-17 steps, even when an equal speed
 /// penalty halves the pace (an effective tau of 8 steps).
 pub const HOLD_APPROACH_TIME: f64 = 0.1;
@@ -60,11 +60,13 @@ pub struct RewardParams {
     /// carry the mustard bottle off the goal (docs/results.md, "Session 17"). Default 0.
     pub hold_object_speed_penalty: f64,
     /// Ours: weight w of -w |v_object - (goal - x_object) / tau|^2 (m/s, tau =
-    /// [`HOLD_APPROACH_TIME`]) in the hold phase only: the object should close on the goal at a
+    /// [`RewardParams::hold_approach_time`]) in the hold phase only: the object should close on the goal at a
     /// speed proportional to its distance, and so arrive without overshoot. The hold phase starts
     /// with the object 1-3 cm from the goal and still moving; a pure speed penalty asks it to
     /// stop wherever it is, this one to stop at the goal (docs/results.md, "Session 19"). Default 0.
     pub hold_approach_penalty: f64,
+    /// Ours: tau (s) of [`RewardParams::hold_approach_penalty`]; default [`HOLD_APPROACH_TIME`].
+    pub hold_approach_time: f64,
     /// Which reward: the MuJoCo one ([MJ], default) or the SAPIEN one ([SP], [`RewardParams::sapien`]).
     pub variant: RewardVariant,
 }
@@ -170,6 +172,7 @@ impl Default for RewardParams {
             hold_qvel_penalty: 0.0,
             hold_object_speed_penalty: 0.0,
             hold_approach_penalty: 0.0,
+            hold_approach_time: HOLD_APPROACH_TIME,
             variant: RewardVariant::Mujoco,
         }
     }
