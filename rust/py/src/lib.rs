@@ -119,23 +119,18 @@ fn make_spec(
                 "contact_weight" => p.contact_weight = f()?,
                 "lift_bonus" => p.lift_bonus = f()?,
                 "pregrasp_scale" => p.pregrasp_scale = f()?,
-                "pregrasp_success_err" => {
+                "pregrasp_success_err" | "hold_approach_time" => {
                     let x = f()?;
+                    let unit = if key == "hold_approach_time" { "s" } else { "m" };
                     if !(x > 0.0 && x.is_finite()) {
                         return Err(to_py(VividexError::Value(format!(
-                            "reward option pregrasp_success_err must be positive and finite (m), got {x}"
+                            "reward option {key} must be positive and finite ({unit}), got {x}"
                         ))));
                     }
-                    p.pregrasp_success_err = x;
-                }
-                "hold_approach_time" => {
-                    let x = f()?;
-                    if !(x > 0.0 && x.is_finite()) {
-                        return Err(to_py(VividexError::Value(format!(
-                            "reward option hold_approach_time must be positive and finite (s), got {x}"
-                        ))));
+                    match key.as_str() {
+                        "pregrasp_success_err" => p.pregrasp_success_err = x,
+                        _ => p.hold_approach_time = x,
                     }
-                    p.hold_approach_time = x;
                 }
                 "qvel_penalty" | "hold_qvel_penalty" | "hold_object_speed_penalty" | "hold_approach_penalty" => {
                     let x = f()?;
