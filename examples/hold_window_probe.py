@@ -13,10 +13,9 @@ hold steps left (docs/results.md "Session 20").
 
 from __future__ import annotations
 
-import argparse
 
 import numpy as np
-from reach_probe import policy_test_env, print_split  # the sibling script in examples/
+from reach_probe import policy_and_evaluation, policy_test_env, print_split  # the sibling script in examples/
 
 
 def hold_steps_left(policy: str, data: str | None, seeds: list[int]) -> tuple[np.ndarray, int]:
@@ -33,14 +32,7 @@ def hold_steps_left(policy: str, data: str | None, seeds: list[int]) -> tuple[np
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("policy")
-    ap.add_argument("eval_csv", help="per-episode CSV of `vividex evaluate --out`")
-    ap.add_argument("--data", default=None, help="data directory (default: $VIVIDEX_DATA)")
-    a = ap.parse_args()
-    import pandas as pd
-
-    d = pd.read_csv(a.eval_csv)
+    a, d = policy_and_evaluation(__doc__)
     left, horizon = hold_steps_left(a.policy, a.data, [int(s) for s in d["seed"]])
     dist = d["final_goal_distance"].to_numpy()
     cut = int(np.median(left))

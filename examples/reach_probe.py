@@ -62,15 +62,20 @@ def reference_root_overshoot(policy: str, data: str | None, seeds: list[int]) ->
     return np.asarray(out)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def policy_and_evaluation(doc: str):
+    """Command line of the probes: (args with policy, eval_csv, data; the evaluation's rows)."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("policy")
     ap.add_argument("eval_csv", help="per-episode CSV of `vividex evaluate --out`")
     ap.add_argument("--data", default=None, help="data directory (default: $VIVIDEX_DATA)")
     a = ap.parse_args()
     import pandas as pd
 
-    d = pd.read_csv(a.eval_csv)
+    return a, pd.read_csv(a.eval_csv)
+
+
+def main() -> None:
+    a, d = policy_and_evaluation(__doc__)
     over = reference_root_overshoot(a.policy, a.data, [int(s) for s in d["seed"]])
     outside = (over > 0).any(axis=1)
     dist = d["final_goal_distance"].to_numpy()
