@@ -6,9 +6,11 @@
 use crate::reference::augment::{TailMode, TailParams};
 
 /// Ours: the default time constant tau (s, [`RewardParams::hold_approach_time`]) of the goal
-/// approach [`RewardParams::hold_approach_penalty`] asks for: v = (goal - x) / tau, 4 control steps of the Adroit scene (40 Hz), so that the
-/// 1-3 cm left when the hold starts close within its 13-17 steps, even when an equal speed
-/// penalty halves the pace (an effective tau of 8 steps).
+/// approach [`RewardParams::hold_approach_penalty`] asks for: v = (goal - x) / tau, 4 control
+/// steps of the Adroit scene (40 Hz), so that the 1-3 cm left when the hold starts close within
+/// its 13-17 steps, even when an equal speed penalty halves the pace (an effective tau of 8
+/// steps). The committed can and mustard bottle policies use 0.05 s (docs/results.md,
+/// "Session 21").
 pub const HOLD_APPROACH_TIME: f64 = 0.1;
 
 /// Reward constants (spec section 2; paper Eq. 2-4: lambda1 = 4, lambda2 = 10, lambda3 = 0.5,
