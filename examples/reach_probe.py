@@ -6,9 +6,14 @@ goal with x in [-0.3, 0.1] m (spec section 1). The forearm's root slides (ARTx =
 the carry; for some episodes the reference's ARTx leaves the range and the hand can reach the goal
 only by turning the root hinges. This script resets the policy's env for the seeds of an
 evaluation (no stepping), flags the episodes whose reference root leaves its range, and splits the
-evaluation's per-episode CSV (from ``vividex evaluate ... --out``) by that flag.
+evaluation's per-episode CSV (from ``vividex evaluate ... --out``) by that flag and by how far past
+the range the reference goes.
 
-    python examples/reach_probe.py policies/relocate/<seq>.zip docs/eval_<name>.csv --data ../shared/vividex-data
+    python examples/reach_probe.py policies/relocate/<seq>.zip docs/eval_<name>.csv --data ../shared/vividex-data [--hinges]
+
+``--hinges`` asks whether those goals are reachable at all: it re-solves the six root joints of the
+reference's last frame with the slides kept in range and prints how close the palm and fingertips
+get to where the reference puts them.
 """
 
 from __future__ import annotations
@@ -62,12 +67,47 @@ def reference_root_overshoot(policy: str, data: str | None, seeds: list[int]) ->
     return np.asarray(out)
 
 
+def hinge_reach_error(policy: str, data: str | None, seeds: list[int]) -> np.ndarray:
+    """Per seed, how close (m, mean over the palm and five fingertips) the six root joints, slides
+    kept in their range, can put the hand to the reference's last frame (fingers as the reference)."""
+    from scipy.optimize import minimize
+
+    from vividex_envs._vividex import robot_forward, robot_info
+
+    env = policy_test_env(policy, data)
+    info = robot_info("adroit", data_dir=data)
+    bounds = [tuple(b) for b in np.asarray(info["joint_limits"])[:6]]
+    bodies = list(info["jpos_bodies"])
+
+    def points(q: np.ndarray) -> np.ndarray:
+        f = robot_forward("adroit", q[None], data_dir=data, links=bodies)
+        return np.stack([f[b][0] for b in bodies])
+
+    out = []
+    for s in seeds:
+        env.reset(seed=s)
+        q_ref = np.asarray(env.unwrapped.episode_reference()["qpos"])[-1]
+        target = points(q_ref)
+
+        def hand_at(root: np.ndarray) -> np.ndarray:
+            return points(np.concatenate([root, q_ref[6:]]))
+
+        x0 = np.clip(q_ref[:6], [b[0] for b in bounds], [b[1] for b in bounds])
+        r = minimize(lambda x: ((hand_at(x) - target) ** 2).sum(), x0, bounds=bounds, method="L-BFGS-B")
+        out.append(np.linalg.norm(hand_at(r.x) - target, axis=1).mean())
+    env.close()
+    return np.asarray(out)
+
+
 def policy_and_evaluation(doc: str):
     """Command line of the probes: (args with policy, eval_csv, data; the evaluation's rows)."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("policy")
     ap.add_argument("eval_csv", help="per-episode CSV of `vividex evaluate --out`")
     ap.add_argument("--data", default=None, help="data directory (default: $VIVIDEX_DATA)")
+    ap.add_argument("--hinges", action="store_true",
+                    help="reach_probe: also re-solve the root joints (slides in range) for each episode whose reference leaves "
+                         "the range, and print how close that puts the hand to the reference's last frame")
     a = ap.parse_args()
     import pandas as pd
 
@@ -78,10 +118,21 @@ def main() -> None:
     a, d = policy_and_evaluation(__doc__)
     over = reference_root_overshoot(a.policy, a.data, [int(s) for s in d["seed"]])
     outside = (over > 0).any(axis=1)
+    by = over.max(axis=1)  # how far past its range the reference takes the root, largest axis
     dist = d["final_goal_distance"].to_numpy()
     print_split(dist, [("reference root inside its range", ~outside), ("reference root outside its range", outside),
-                       ("all", np.ones_like(outside))])
+                       ("... by under 5 cm", outside & (by < 0.05)), ("... by 5-10 cm", (by >= 0.05) & (by < 0.10)),
+                       ("... by 10 cm or more", by >= 0.10), ("all", np.ones_like(outside))])
     print(f"\nlargest overshoot per axis (x, y, z), m: {np.round(over.max(0), 3).tolist()}")
+    if a.hinges:
+        print("\nroot re-solved with the slides in range: hand error to the reference's last frame (cm), "
+              "against the policy's final distance (cm)")
+        print("| reference past the range by | count | re-solved error, mean / max | policy's final distance, mean |")
+        print("|---|---|---|---|")
+        for name, m in [("under 5 cm", outside & (by < 0.05)), ("5-10 cm", (by >= 0.05) & (by < 0.10)), ("10 cm or more", by >= 0.10)]:
+            if m.sum():
+                e = hinge_reach_error(a.policy, a.data, [int(s) for s in d["seed"][m]])
+                print(f"| {name} | {m.sum()} | {100 * e.mean():.1f} / {100 * e.max():.1f} | {100 * dist[m].mean():.1f} |")
 
 
 if __name__ == "__main__":
