@@ -69,7 +69,8 @@ def reference_root_overshoot(policy: str, data: str | None, seeds: list[int]) ->
 
 def hinge_reach_error(policy: str, data: str | None, seeds: list[int]) -> np.ndarray:
     """Per seed, how close (m, mean over the palm and five fingertips) the six root joints, slides
-    kept in their range, can put the hand to the reference's last frame (fingers as the reference)."""
+    kept in their range, can put the hand to the reference's last frame (fingers as the reference).
+    The largest overshoot can come before the last frame; then the error here is 0."""
     from scipy.optimize import minimize
 
     from vividex_envs._vividex import robot_forward, robot_info
@@ -119,17 +120,17 @@ def main() -> None:
     over = reference_root_overshoot(a.policy, a.data, [int(s) for s in d["seed"]])
     outside = (over > 0).any(axis=1)
     by = over.max(axis=1)  # how far past its range the reference takes the root, largest axis
+    bands = [("under 5 cm", outside & (by < 0.05)), ("5-10 cm", (by >= 0.05) & (by < 0.10)), ("10 cm or more", by >= 0.10)]
     dist = d["final_goal_distance"].to_numpy()
     print_split(dist, [("reference root inside its range", ~outside), ("reference root outside its range", outside),
-                       ("... by under 5 cm", outside & (by < 0.05)), ("... by 5-10 cm", (by >= 0.05) & (by < 0.10)),
-                       ("... by 10 cm or more", by >= 0.10), ("all", np.ones_like(outside))])
+                       *[(f"... by {name}", m) for name, m in bands], ("all", np.ones_like(outside))])
     print(f"\nlargest overshoot per axis (x, y, z), m: {np.round(over.max(0), 3).tolist()}")
     if a.hinges:
         print("\nroot re-solved with the slides in range: hand error to the reference's last frame (cm), "
               "against the policy's final distance (cm)")
         print("| reference past the range by | count | re-solved error, mean / max | policy's final distance, mean |")
         print("|---|---|---|---|")
-        for name, m in [("under 5 cm", outside & (by < 0.05)), ("5-10 cm", (by >= 0.05) & (by < 0.10)), ("10 cm or more", by >= 0.10)]:
+        for name, m in bands:
             if m.sum():
                 e = hinge_reach_error(a.policy, a.data, [int(s) for s in d["seed"][m]])
                 print(f"| {name} | {m.sum()} | {100 * e.mean():.1f} / {100 * e.max():.1f} | {100 * dist[m].mean():.1f} |")
