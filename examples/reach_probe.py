@@ -49,33 +49,36 @@ def print_split(dist: np.ndarray, rows: list[tuple[str, np.ndarray]]) -> None:
               f"| {100 * x.mean():.2f} |")
 
 
-def reference_root_overshoot(policy: str, data: str | None, seeds: list[int]) -> np.ndarray:
-    """Per seed, how far (m) the reference's root slides go past their range (<= 0: inside), per axis."""
+def reference_root_qpos(policy: str, data: str | None, seeds: list[int]) -> list[np.ndarray]:
+    """Per seed, the episode reference's joint targets (T, dof) in the policy's test env (resets only)."""
     env = policy_test_env(policy, data)
+    out = []
+    for s in seeds:
+        env.reset(seed=s)
+        out.append(np.asarray(env.unwrapped.episode_reference()["qpos"]))
+    env.close()
+    return out
+
+
+def reference_root_overshoot(refs: list[np.ndarray], data: str | None) -> np.ndarray:
+    """Per reference, how far (m) its root slides go past their range (<= 0: inside), per axis."""
     from vividex_envs._vividex import robot_info
 
     # The root slides' ranges from the model (ARTx +-0.25, ARTy +-0.2, ARTz [-0.3, 0.5] m).
     info = robot_info("adroit", data_dir=data)
     limits = dict(zip(info["joint_names"], info["joint_limits"]))
     lo, hi = (np.array([limits[j][k] for j in ("ARTx", "ARTy", "ARTz")]) for k in (0, 1))
-    out = []
-    for s in seeds:
-        env.reset(seed=s)
-        q = np.asarray(env.unwrapped.episode_reference()["qpos"])[:, :3]
-        out.append(np.maximum(q.max(0) - hi, lo - q.min(0)))
-    env.close()
-    return np.asarray(out)
+    return np.asarray([np.maximum(q[:, :3].max(0) - hi, lo - q[:, :3].min(0)) for q in refs])
 
 
-def hinge_reach_error(policy: str, data: str | None, seeds: list[int]) -> np.ndarray:
-    """Per seed, how close (m, mean over the palm and five fingertips) the six root joints, slides
-    kept in their range, can put the hand to the reference's last frame (fingers as the reference).
+def hinge_reach_error(refs: list[np.ndarray], data: str | None) -> np.ndarray:
+    """Per reference, how close (m, mean over the palm and five fingertips) the six root joints, slides
+    kept in their range, can put the hand to its last frame (fingers as the reference).
     The largest overshoot can come before the last frame; then the error here is 0."""
     from scipy.optimize import minimize
 
     from vividex_envs._vividex import robot_forward, robot_info
 
-    env = policy_test_env(policy, data)
     info = robot_info("adroit", data_dir=data)
     bounds = [tuple(b) for b in np.asarray(info["joint_limits"])[:6]]
     bodies = list(info["jpos_bodies"])
@@ -85,9 +88,8 @@ def hinge_reach_error(policy: str, data: str | None, seeds: list[int]) -> np.nda
         return np.stack([f[b][0] for b in bodies])
 
     out = []
-    for s in seeds:
-        env.reset(seed=s)
-        q_ref = np.asarray(env.unwrapped.episode_reference()["qpos"])[-1]
+    for q in refs:
+        q_ref = q[-1]
         target = points(q_ref)
 
         def hand_at(root: np.ndarray) -> np.ndarray:
@@ -96,19 +98,19 @@ def hinge_reach_error(policy: str, data: str | None, seeds: list[int]) -> np.nda
         x0 = np.clip(q_ref[:6], [b[0] for b in bounds], [b[1] for b in bounds])
         r = minimize(lambda x: ((hand_at(x) - target) ** 2).sum(), x0, bounds=bounds, method="L-BFGS-B")
         out.append(np.linalg.norm(hand_at(r.x) - target, axis=1).mean())
-    env.close()
     return np.asarray(out)
 
 
-def policy_and_evaluation(doc: str):
-    """Command line of the probes: (args with policy, eval_csv, data; the evaluation's rows)."""
+def policy_and_evaluation(doc: str, hinges: bool = False):
+    """Command line of the probes: (args with policy, eval_csv, data [, hinges]; the evaluation's rows)."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("policy")
     ap.add_argument("eval_csv", help="per-episode CSV of `vividex evaluate --out`")
     ap.add_argument("--data", default=None, help="data directory (default: $VIVIDEX_DATA)")
-    ap.add_argument("--hinges", action="store_true",
-                    help="reach_probe: also re-solve the root joints (slides in range) for each episode whose reference leaves "
-                         "the range, and print how close that puts the hand to the reference's last frame")
+    if hinges:
+        ap.add_argument("--hinges", action="store_true",
+                        help="also re-solve the root joints (slides in range) for each episode whose reference leaves "
+                             "the range, and print how close that puts the hand to the reference's last frame")
     a = ap.parse_args()
     import pandas as pd
 
@@ -116,8 +118,9 @@ def policy_and_evaluation(doc: str):
 
 
 def main() -> None:
-    a, d = policy_and_evaluation(__doc__)
-    over = reference_root_overshoot(a.policy, a.data, [int(s) for s in d["seed"]])
+    a, d = policy_and_evaluation(__doc__, hinges=True)
+    refs = reference_root_qpos(a.policy, a.data, [int(s) for s in d["seed"]])
+    over = reference_root_overshoot(refs, a.data)
     outside = (over > 0).any(axis=1)
     by = over.max(axis=1)  # how far past its range the reference takes the root, largest axis
     bands = [("under 5 cm", outside & (by < 0.05)), ("5-10 cm", (by >= 0.05) & (by < 0.10)), ("10 cm or more", by >= 0.10)]
@@ -132,7 +135,7 @@ def main() -> None:
         print("|---|---|---|---|")
         for name, m in bands:
             if m.sum():
-                e = hinge_reach_error(a.policy, a.data, [int(s) for s in d["seed"][m]])
+                e = hinge_reach_error([q for q, keep in zip(refs, m) if keep], a.data)
                 print(f"| {name} | {m.sum()} | {100 * e.mean():.1f} / {100 * e.max():.1f} | {100 * dist[m].mean():.1f} |")
 
 
