@@ -9,7 +9,7 @@ evaluation (no stepping), flags the episodes whose reference root leaves its ran
 evaluation's per-episode CSV (from ``vividex evaluate ... --out``) by that flag and by how far past
 the range the reference goes.
 
-    python examples/reach_probe.py policies/relocate/<seq>.zip docs/eval_<name>.csv --data ../shared/vividex-data [--hinges]
+    python examples/reach_probe.py policies/relocate/<seq>.zip docs/eval_<name>.csv [more CSVs, pooled] --data ../shared/vividex-data [--hinges]
 
 ``--hinges`` asks whether those goals are reachable at all: it re-solves the six root joints of the
 reference's last frame with the slides kept in range and prints how close the palm and fingertips
@@ -23,15 +23,16 @@ import argparse
 import numpy as np
 
 
-def policy_test_env(policy: str, data: str | None):
-    """The env a policy was trained on (its ``.json`` sidecar), in test mode at its stage."""
+def policy_test_env(policy: str, data: str | None, **override):
+    """The env a policy was trained on (its ``.json`` sidecar), in test mode at its stage, with the
+    env kwargs ``override``."""
     import gymnasium as gym
 
     import vividex_envs  # noqa: F401 (registers the envs)
     from vividex_envs.rl.evaluate import load_policy_metadata
 
     meta = load_policy_metadata(policy)
-    kw = {k: v for k, v in meta["env_kwargs"].items() if v is not None}
+    kw = {k: v for k, v in {**meta["env_kwargs"], **override}.items() if v is not None}
     env = gym.make(meta.get("env_id", "ViViDex-Relocate-v0"), data_dir=data, mode="test", **kw)
     env.unwrapped.set_stage(int(meta.get("stage", 2)))
     return env
@@ -50,8 +51,10 @@ def print_split(dist: np.ndarray, rows: list[tuple[str, np.ndarray]]) -> None:
 
 
 def reference_root_qpos(policy: str, data: str | None, seeds: list[int]) -> list[np.ndarray]:
-    """Per seed, the episode reference's joint targets (T, dof) in the policy's test env (resets only)."""
-    env = policy_test_env(policy, data)
+    """Per seed, the episode reference's joint targets (T, dof) in the policy's test env (resets only),
+    as augmented: a policy trained with ``fit_root_in_range`` gets the reference before the refit, so
+    that its episodes split by the same overshoot as the others'."""
+    env = policy_test_env(policy, data, fit_root_in_range=False)
     out = []
     for s in seeds:
         env.reset(seed=s)
@@ -105,7 +108,7 @@ def policy_and_evaluation(doc: str, hinges: bool = False):
     """Command line of the probes: (args with policy, eval_csv, data [, hinges]; the evaluation's rows)."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("policy")
-    ap.add_argument("eval_csv", help="per-episode CSV of `vividex evaluate --out`")
+    ap.add_argument("eval_csv", nargs="+", help="per-episode CSV(s) of `vividex evaluate --out` (several: pooled)")
     ap.add_argument("--data", default=None, help="data directory (default: $VIVIDEX_DATA)")
     if hinges:
         ap.add_argument("--hinges", action="store_true",
@@ -114,7 +117,7 @@ def policy_and_evaluation(doc: str, hinges: bool = False):
     a = ap.parse_args()
     import pandas as pd
 
-    return a, pd.read_csv(a.eval_csv)
+    return a, pd.concat([pd.read_csv(f) for f in a.eval_csv], ignore_index=True)
 
 
 def main() -> None:

@@ -380,6 +380,61 @@ def test_eased_tail_arrives_at_rest_on_the_same_goal(data_dir):
         real_env(data_dir, tail_ease_steps=31)
 
 
+def test_fit_root_in_range_keeps_the_slides_in_range_and_the_hand_on_the_reference(data_dir):
+    """fit_root_in_range: far goals take the moved reference past the root slides' range; the
+    re-solved root keeps the slides in range and, by turning the hinges, the palm and fingertips
+    within a few cm of the unclipped reference (clipping the slides leaves them up to 20 cm off).
+    Frames inside the range, the fingers and the reference hand points are the upstream ones."""
+    from vividex_envs import _vividex
+
+    info = _vividex.robot_info("adroit", data_dir=str(data_dir))
+    lo, hi = np.asarray(info["joint_limits"])[:6].T
+    bodies = list(info["jpos_bodies"])
+    plain = real_env(data_dir, obj="025_mug", stage=2, mode="test")
+    fit = real_env(data_dir, obj="025_mug", stage=2, mode="test", fit_root_in_range=True)
+
+    def hand(q):
+        return _vividex.forward_kinematics(np.asarray(q), bodies, data_dir=str(data_dir))
+
+    refit_total, worst_clip = 0, 0.0
+    for seed in range(1000, 1012):  # seed 1006 goes 23 cm past the ARTx range, 1011 18 cm
+        plain.reset(seed=seed)
+        fit.reset(seed=seed)
+        a, b = plain.unwrapped.episode_reference(), fit.unwrapped.episode_reference()
+        np.testing.assert_array_equal(b["jpos"], a["jpos"])
+        np.testing.assert_array_equal(b["goal"], a["goal"])
+        q_a = np.concatenate([a["pre_qpos"], a["qpos"]])
+        q_b = np.concatenate([b["pre_qpos"], b["qpos"]])
+        np.testing.assert_array_equal(q_b[:, 6:], q_a[:, 6:])
+        assert np.all((q_b[:, :6] >= lo - 1e-12) & (q_b[:, :6] <= hi + 1e-12))
+        outside = np.any((q_a[:, :3] < lo[:3]) | (q_a[:, :3] > hi[:3]), axis=1)
+        np.testing.assert_array_equal(q_b[~outside], q_a[~outside])
+        assert b["root_fit_frames"] == outside.sum()
+        refit_total += int(outside.sum())
+        if outside.any():
+            err = np.linalg.norm(hand(q_b[outside]) - hand(q_a[outside]), axis=-1).mean(-1)
+            clipped = q_a[outside].copy()
+            clipped[:, :3] = np.clip(clipped[:, :3], lo[:3], hi[:3])
+            clip = np.linalg.norm(hand(clipped) - hand(q_a[outside]), axis=-1).mean(-1)
+            worst_clip = max(worst_clip, clip.max())
+            assert err.max() == pytest.approx(b["root_fit_error"], abs=1e-6)
+            assert err.max() < 0.03, (seed, err.max())
+            assert np.all(err <= 0.5 * clip + 1e-4), (seed, err, clip)
+        else:
+            assert b["root_fit_error"] == 0.0
+        if seed == 1006:
+            far = b["qpos"]
+    assert refit_total > 40, refit_total
+    assert worst_clip > 0.15, worst_clip
+    again = pickle.loads(pickle.dumps(fit.unwrapped))
+    again.reset(seed=1006)
+    np.testing.assert_array_equal(again.episode_reference()["qpos"], far)
+    with pytest.raises(ValueError, match="fit_root_in_range"):
+        real_env(data_dir, fit_root_in_range="yes")
+    with pytest.raises(ValueError, match="fit_root_in_range"):
+        gym.make(ENV_ID, data_dir=str(data_dir), hand="allegro", fit_root_in_range=True)
+
+
 def test_residual_reference_actions_are_zero(data_dir):
     env = real_env(data_dir, action_mode="residual")
     env.reset(seed=0)

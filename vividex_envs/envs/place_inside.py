@@ -120,6 +120,7 @@ class PlaceInsideEnv(_ContainerTaskEnv):
         pregrasp_window: int = 0,
         arm_ik_max_step: float = 0.0,
         approach_slowdown: float = 1.0,
+        fit_root_in_range: bool = False,
     ) -> None:
         self._init_common(
             None, object=object, trajectory=trajectory, data_dir=data_dir, mode=mode, stage=stage,
@@ -128,7 +129,7 @@ class PlaceInsideEnv(_ContainerTaskEnv):
             obs_mode=obs_mode, point_cloud=point_cloud, render_camera=render_camera, render_size=render_size,
             hand=hand, tail_ease_steps=tail_ease_steps, approach_open=approach_open,
             pregrasp_window=pregrasp_window, arm_ik_max_step=arm_ik_max_step,
-            approach_slowdown=approach_slowdown,
+            approach_slowdown=approach_slowdown, fit_root_in_range=fit_root_in_range,
         )
 
 

@@ -157,6 +157,7 @@ class PourEnv(_ContainerTaskEnv):
         pregrasp_window: int = 0,
         arm_ik_max_step: float = 0.0,
         approach_slowdown: float = 1.0,
+        fit_root_in_range: bool = False,
     ) -> None:
         opts = {k: v for k, v in (("particle_count", particle_count), ("particle_radius", particle_radius))
                 if v is not None}
@@ -167,7 +168,7 @@ class PourEnv(_ContainerTaskEnv):
             obs_mode=obs_mode, point_cloud=point_cloud, render_camera=render_camera, render_size=render_size,
             hand=hand, tail_ease_steps=tail_ease_steps, approach_open=approach_open,
             pregrasp_window=pregrasp_window, arm_ik_max_step=arm_ik_max_step,
-            approach_slowdown=approach_slowdown,
+            approach_slowdown=approach_slowdown, fit_root_in_range=fit_root_in_range,
         )
 
 

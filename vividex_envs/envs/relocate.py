@@ -90,12 +90,14 @@ def observation_slices(hand: str = "adroit") -> dict[str, slice]:
 
 def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_steps: Any = 0,
                              approach_open: Any = 0.0, pregrasp_window: Any = 0,
-                             arm_ik_max_step: Any = 0.0, approach_slowdown: Any = 1.0) -> dict[str, Any] | None:
+                             arm_ik_max_step: Any = 0.0, approach_slowdown: Any = 1.0,
+                             fit_root_in_range: Any = False) -> dict[str, Any] | None:
     """``task_options`` with the options every task takes added: ``tail_ease_steps`` (checked: an
     int in [0, 30]), ``approach_open`` (checked: a number in [0, 1]), ``pregrasp_window``
     (checked: an int in [0, 80]), ``arm_ik_max_step`` (checked: a number >= 0, rad; the Rust
-    builder rejects it for the Adroit hand) and ``approach_slowdown`` (checked: a number in [1, 8]);
-    a 0 (a 1 for ``approach_slowdown``) adds nothing."""
+    builder rejects it for the Adroit hand), ``approach_slowdown`` (checked: a number in [1, 8]) and
+    ``fit_root_in_range`` (checked: a bool; the Rust task rejects it for the Allegro hand); a 0 (a 1
+    for ``approach_slowdown``, False for ``fit_root_in_range``) adds nothing."""
     if isinstance(tail_ease_steps, bool) or not isinstance(tail_ease_steps, (int, np.integer)) \
             or not 0 <= int(tail_ease_steps) <= 30:
         raise ValueError(f"tail_ease_steps must be an int in [0, 30], got {tail_ease_steps!r}")
@@ -111,6 +113,8 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
     if isinstance(approach_slowdown, bool) or not isinstance(approach_slowdown, (int, float, np.integer, np.floating)) \
             or not 1.0 <= float(approach_slowdown) <= 8.0:
         raise ValueError(f"approach_slowdown must be a number in [1, 8] (1: the human's pace), got {approach_slowdown!r}")
+    if not isinstance(fit_root_in_range, (bool, np.bool_)):
+        raise ValueError(f"fit_root_in_range must be a bool, got {fit_root_in_range!r}")
     extra = {}
     if int(tail_ease_steps) != 0:
         extra["tail_ease_steps"] = int(tail_ease_steps)
@@ -122,6 +126,8 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
         extra["arm_ik_max_step"] = float(arm_ik_max_step)
     if float(approach_slowdown) != 1.0:
         extra["approach_slowdown"] = float(approach_slowdown)
+    if fit_root_in_range:
+        extra["fit_root_in_range"] = True
     return {**(task_options or {}), **extra} if extra else task_options
 
 
@@ -305,6 +311,7 @@ class RelocateEnv(gym.Env):
     | `pregrasp_window` | 0 | steps of the pre-grasp window: the episode starts at the reference frame `pregrasp_step - pregrasp_window + 1` (0 = the task's window: Adroit [MJ] from the first frame with ARTz > 0, Allegro [SP] the last 15 frames). Ours: two Allegro Protocol #2 references turn the palm 30-50 deg per 50 ms step early in the approach, which the arm (pi rad/s) cannot follow; a window of 7 starts after that (docs/allegro.md) |
     | `arm_ik_max_step` | 0.0 | UR5 + Allegro: the largest change (rad) of an arm joint from one reference frame to the next in the per-reset IK of the palm poses (0 = unbounded: each frame solved exactly). Ours: near the wrist singularity (wrist 2 near pi) the exact IK swings wrist 1 and wrist 3 up to 2.5 rad in one frame for an 11-13 deg palm turn; pi x 0.05 = 0.157 (the arm's speed bound over one step) keeps the joints continuous and leaves a palm error there instead (docs/allegro.md, "Session 13") |
     | `approach_slowdown` | 1.0 | factor k in [1, 8] by which the pre-grasp window is slowed: its n frames (joint targets and hand points) are resampled by linear interpolation to round((n - 1) k) + 1 steps, the grasp frame kept (1 = the human's pace). Ours: the Allegro mug `-143304` reference moves the palm 5-6 cm per 50 ms step in its approach, faster than the arm follows, and the lagging hand knocks the mug (docs/allegro.md, "Session 14") |
+    | `fit_root_in_range` | False | Adroit: re-solve the six root joints (slides and hinges, within their limits) of every reference frame whose root slides leave their range, so that the palm and fingertips stay where the unclipped frame puts them; the fingers and the reference hand points are kept. False = upstream (the servos clip the slides). Ours: far goals take the moved reference 10-20 cm past the slides' range, where the committed policies reach SR3 0.02 (docs/results.md, "Session 22"). `episode_reference()` reports `root_fit_frames` and `root_fit_error` |
     | `tail_ease_steps` | 0 | frames over which the reference tail slows to rest at the goal (0 = upstream: 2 cm per step up to the goal, then a dead stop, which the kp 175 root servos overshoot by 5-8 cm; docs/results.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
     | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, `contact_frequency`, `contact_damping_ratio`, `allowed_linear_error`, `coulomb_friction`, `pgs_iterations`, `drive_velocity_targets`, `servo_force_limits` (the Allegro drives' force limits, arm 500 / fingers 10 Nm; off by default, needs about 20 `solver_iterations`, docs/allegro.md), `arm_collisions` (UR5 arm hulls: `"objects"` (default: they collide with the object, not the table), `"all"` (the table too), `"off"`; docs/allegro.md "Arm colliders") |
@@ -461,6 +468,7 @@ class RelocateEnv(gym.Env):
         pregrasp_window: int = 0,
         arm_ik_max_step: float = 0.0,
         approach_slowdown: float = 1.0,
+        fit_root_in_range: bool = False,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -473,7 +481,7 @@ class RelocateEnv(gym.Env):
                                   task_options=with_common_task_options(getattr(self, "_task_options", None),
                                                                         tail_ease_steps, approach_open,
                                                                         pregrasp_window, arm_ik_max_step,
-                                                                        approach_slowdown),
+                                                                        approach_slowdown, fit_root_in_range),
                                   hand=hand)
         self._vision = {"obs_mode": obs_mode, "point_cloud": point_cloud}
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0, **self._vision)
@@ -569,6 +577,7 @@ class RelocateEnv(gym.Env):
             pregrasp_window=(k.get("task_options") or {}).get("pregrasp_window", 0),
             arm_ik_max_step=(k.get("task_options") or {}).get("arm_ik_max_step", 0.0),
             approach_slowdown=(k.get("task_options") or {}).get("approach_slowdown", 1.0),
+            fit_root_in_range=(k.get("task_options") or {}).get("fit_root_in_range", False),
             render_mode=state.get("render_mode"),
             render_camera=state.get("render", {}).get("camera"),
             render_size=(state.get("render", {}).get("width", 480), state.get("render", {}).get("height", 480)),

@@ -172,7 +172,7 @@ fn make_spec(
     Ok(spec)
 }
 
-/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`, `approach_slowdown`; Allegro: `arm_ik_max_step`); `None` values mean the default.
+/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`, `approach_slowdown`; Allegro: `arm_ik_max_step`; Adroit: `fit_root_in_range`); `None` values mean the default.
 fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
     let mut o = TaskOptions::default();
     for (k, v) in d.iter() {
@@ -185,11 +185,12 @@ fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
             "pregrasp_window" => o.pregrasp_window = v.extract()?,
             "arm_ik_max_step" => o.arm_ik_max_step = v.extract()?,
             "approach_slowdown" => o.approach_slowdown = v.extract()?,
+            "fit_root_in_range" => o.fit_root_in_range = v.extract()?,
             other => {
                 return Err(to_py(VividexError::unknown(
                     "task option",
                     other,
-                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window", "arm_ik_max_step", "approach_slowdown"],
+                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window", "arm_ik_max_step", "approach_slowdown", "fit_root_in_range"],
                 )))
             }
         }
@@ -559,6 +560,9 @@ impl TaskEnv {
         d.set_item("pre_jpos", PyArray3::from_vec3(py, &pre_jpos).map_err(|x| PyRuntimeError::new_err(x.to_string()))?)?;
         d.set_item("pregrasp_steps", e.pregrasp_steps())?;
         d.set_item("goal", PyArray1::from_slice(py, e.goal.as_slice()))?;
+        let fit = self.task.root_fit();
+        d.set_item("root_fit_frames", fit.frames)?;
+        d.set_item("root_fit_error", fit.worst_error)?;
         Ok(d)
     }
 

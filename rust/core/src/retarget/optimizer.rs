@@ -55,6 +55,13 @@ pub struct RetargetOutput {
     pub iterations: Vec<usize>,
 }
 
+/// Joints held at given values by [`Retargeter::solve_joints`].
+struct Keep<'q> {
+    q: &'q [f64],
+    /// Per qpos index: held at `q`.
+    kept: &'q [bool],
+}
+
 /// A retargeting problem for one robot and one list of bodies.
 pub struct Retargeter<'a> {
     robot: &'a Robot,
@@ -176,17 +183,55 @@ impl<'a> Retargeter<'a> {
         self.q_of(&self.z_of(&mid))
     }
 
+    /// The joint positions of variables `z`, the joints `keep` keeps taken from it.
+    fn q_kept(&self, z: &[f64], keep: Option<&Keep>) -> Vec<f64> {
+        let mut q = self.q_of(z);
+        if let Some(k) = keep {
+            for (i, qi) in q.iter_mut().enumerate() {
+                if k.kept[i] {
+                    *qi = k.q[i];
+                }
+            }
+        }
+        q
+    }
+
     /// The Eq. 1 cost of variables `z` for one frame.
-    fn cost(&self, z: &[f64], targets: &[Vector3<f64>], q_prev: &[f64]) -> f64 {
-        let q = self.q_of(z);
+    fn cost(&self, z: &[f64], targets: &[Vector3<f64>], q_prev: &[f64], keep: Option<&Keep>) -> f64 {
+        let q = self.q_kept(z, keep);
         let poses = self.robot.forward_kinematics(&q);
         let fit: f64 = self.bodies.iter().zip(targets).map(|(&b, t)| (poses[b].translation.vector - t).norm_squared()).sum();
         let reg: f64 = q.iter().zip(q_prev).map(|(a, b)| (a - b) * (a - b)).sum();
         fit + self.config.alpha * reg
     }
 
-    /// Solves one frame from the warm start `z`; returns accepted iterations.
-    fn solve_frame(&self, z: &mut Vec<f64>, targets: &[Vector3<f64>], q_prev: &[f64], max_iters: usize) -> usize {
+    /// Re-solves one frame for the joints `free` (qpos indices of uncoupled joints) only, within
+    /// their limits: the other joints keep their values in `q` exactly (even where they break a
+    /// coupling or a limit), and the free ones start from them (clipped into the limits).
+    /// `q_prev` anchors the temporal term. Returns the joint positions and the mean keypoint
+    /// error (m).
+    pub fn solve_joints(&self, q: &[f64], free: &[usize], targets: &[Vector3<f64>], q_prev: &[f64], max_iters: usize) -> (Vec<f64>, f64) {
+        let mut z = self.z_of(q);
+        let mut kept = vec![true; q.len()];
+        let (mut lo, mut hi) = (z.clone(), z.clone());
+        for &i in free {
+            let v = self.var_of[i].0;
+            kept[i] = false;
+            lo[v] = self.lo[v];
+            hi[v] = self.hi[v];
+        }
+        let keep = Keep { q, kept: &kept };
+        self.solve_frame(&mut z, targets, q_prev, max_iters, &lo, &hi, Some(&keep));
+        let q = self.q_kept(&z, Some(&keep));
+        let poses = self.robot.forward_kinematics(&q);
+        let err = self.bodies.iter().zip(targets).map(|(&b, p)| (poses[b].translation.vector - p).norm()).sum::<f64>() / self.bodies.len() as f64;
+        (q, err)
+    }
+
+    /// Solves one frame from the warm start `z` within the box `lo..=hi`; returns accepted iterations.
+    /// `keep`: joints held at given values whatever `z` (their variables must be fixed by the box).
+    #[allow(clippy::too_many_arguments)]
+    fn solve_frame(&self, z: &mut Vec<f64>, targets: &[Vector3<f64>], q_prev: &[f64], max_iters: usize, lo: &[f64], hi: &[f64], keep: Option<&Keep>) -> usize {
         let dof = self.robot.dof();
         let (n, k) = (self.n, self.bodies.len());
         let alpha = self.config.alpha;
@@ -197,11 +242,11 @@ impl<'a> Retargeter<'a> {
         for &(v, c) in &self.var_of {
             reg_diag[v] += alpha * c * c;
         }
-        let mut cost = self.cost(z, targets, q_prev);
+        let mut cost = self.cost(z, targets, q_prev, keep);
         let mut mu = 1e-4;
         let mut accepted = 0;
         for _ in 0..max_iters {
-            let q = self.q_of(z);
+            let q = self.q_kept(z, keep);
             let frames = joint_frames(self.robot, &q);
             jz.fill(0.0);
             for (j, (&b, t)) in self.bodies.iter().zip(targets).enumerate() {
@@ -228,7 +273,7 @@ impl<'a> Retargeter<'a> {
             }
             // Active set: variables on a bound whose descent direction leaves the box.
             let free: Vec<usize> = (0..n)
-                .filter(|&v| !((z[v] <= self.lo[v] && g[v] > 0.0) || (z[v] >= self.hi[v] && g[v] < 0.0)))
+                .filter(|&v| !((z[v] <= lo[v] && g[v] > 0.0) || (z[v] >= hi[v] && g[v] < 0.0) || lo[v] == hi[v]))
                 .collect();
             if free.is_empty() {
                 break;
@@ -253,7 +298,7 @@ impl<'a> Retargeter<'a> {
                 let mut zn = z.clone();
                 let mut moved: f64 = 0.0;
                 for (ia, &v) in free.iter().enumerate() {
-                    let nv = clamp_finite(z[v] + step[ia], self.lo[v], self.hi[v]);
+                    let nv = clamp_finite(z[v] + step[ia], lo[v], hi[v]);
                     moved = moved.max((nv - z[v]).abs());
                     zn[v] = nv;
                 }
@@ -261,7 +306,7 @@ impl<'a> Retargeter<'a> {
                     converged = true;
                     break;
                 }
-                let cn = self.cost(&zn, targets, q_prev);
+                let cn = self.cost(&zn, targets, q_prev, keep);
                 if cn < cost {
                     let gain = cost - cn;
                     *z = zn;
@@ -320,7 +365,7 @@ impl<'a> Retargeter<'a> {
         let mut out = RetargetOutput { qpos: vec![], keypoint_error: vec![], iterations: vec![] };
         for (t, f) in targets.iter().enumerate() {
             let iters = if t == 0 { self.config.first_frame_iters } else { self.config.frame_iters };
-            let it = self.solve_frame(&mut z, f, &q_prev, iters);
+            let it = self.solve_frame(&mut z, f, &q_prev, iters, &self.lo, &self.hi, None);
             let q = self.q_of(&z);
             let poses = self.robot.forward_kinematics(&q);
             let err = self.bodies.iter().zip(f).map(|(&b, p)| (poses[b].translation.vector - p).norm()).sum::<f64>() / k as f64;

@@ -163,6 +163,7 @@ fn task_config(spec: &EnvSpec, kind: TaskKind, mut params: TaskParams, hand: Han
         grasp_squeeze: spec.grasp_squeeze,
         approach_open: spec.task_options.approach_open.unwrap_or(0.0),
         arm_ik_max_step: spec.task_options.arm_ik_max_step,
+        fit_root_in_range: spec.task_options.fit_root_in_range.unwrap_or(false),
         hand_init: spec.hand_init,
         hand,
     }

@@ -15,6 +15,7 @@ use crate::model::{adroit, ik, ur5_allegro};
 use crate::model::objects::ObjectSpec;
 use crate::model::robot::Robot;
 use crate::reference::augment::{augment, EpisodeReference, RootFrame};
+use crate::reference::root_fit::{fit_root_in_range, RootFit};
 use crate::reference::trajectory::Reference;
 use crate::sim::{Scene, SimConfig, Snapshot};
 use rand::{Rng, SeedableRng};
@@ -130,6 +131,12 @@ pub struct TaskConfig {
     /// swings wrist 1 and wrist 3 by up to 2.5 rad in one frame for a palm turn of 11-13 deg, and
     /// the arm cannot follow (docs/allegro.md, "Session 13").
     pub arm_ik_max_step: Option<f64>,
+    /// Adroit: re-solve the root joints of every reference frame whose root slides leave their
+    /// range, within the joint limits, keeping the palm and fingertips where the unclipped frame
+    /// puts them ([`fit_root_in_range`]); false = the reference as augmented (upstream: the
+    /// servos clip the slides). Ours: far goals take the moved reference 10-20 cm past the slides'
+    /// range, where the committed policies reach SR3 0.02 (docs/results.md, "Session 22").
+    pub fit_root_in_range: bool,
     /// Where the hand starts an episode.
     pub hand_init: HandInit,
     /// The robot: the Adroit hand ([MJ]) or the UR5 + Allegro ([SP]).
@@ -318,6 +325,8 @@ pub struct ImitationTask {
     rng: ChaCha8Rng,
     state: EpisodeState,
     last_eval: Evaluation,
+    /// What the last reset's [`fit_root_in_range`] changed (zero when the option is off).
+    root_fit: RootFit,
 }
 
 /// Size of the state observation (spec section 3: 346 for relocate with the Adroit hand: 30
@@ -387,6 +396,9 @@ impl ImitationTask {
         if config.hand == Hand::Adroit && matches!(config.action_mode, ActionMode::Arm(_)) {
             return Err(VividexError::Value("the 'twist' / 'joint' / 'relative' action modes need hand 'allegro'".into()));
         }
+        if config.fit_root_in_range && config.hand != Hand::Adroit {
+            return Err(VividexError::Value("fit_root_in_range is an option of hand 'adroit' (the UR5 + Allegro reference is solved by the arm IK)".into()));
+        }
         if config.hand == Hand::Adroit && config.reward.variant == RewardVariant::Sapien {
             return Err(VividexError::Value("reward variant 'sapien' needs hand 'allegro' (its penalties track an arm)".into()));
         }
@@ -405,9 +417,15 @@ impl ImitationTask {
             rng: ChaCha8Rng::seed_from_u64(seed),
             state: EpisodeState::default(),
             last_eval: Evaluation::default(),
+            root_fit: RootFit::default(),
         };
         task.reset(Some(seed));
         Ok(task)
+    }
+
+    /// What the last reset's [`fit_root_in_range`] changed (zero with the option off).
+    pub fn root_fit(&self) -> RootFit {
+        self.root_fit
     }
 
     /// Number of actions.
@@ -451,6 +469,12 @@ impl ImitationTask {
             Hand::Adroit => vec![0.0; self.scene.robot.dof()],
             Hand::Allegro => ur5_allegro::initial_qpos(&self.scene.robot),
         };
+        self.root_fit = RootFit::default();
+        if self.config.fit_root_in_range {
+            let bodies: Vec<String> = adroit::JPOS_BODIES.iter().map(|b| b.to_string()).collect();
+            // `new` checked the body names (`hand_index`).
+            self.root_fit = fit_root_in_range(&self.scene.robot, &bodies, &mut self.episode).expect("the Adroit hand has the jpos bodies");
+        }
         if self.config.hand == Hand::Allegro {
             palm_form_to_arm(&self.scene.robot, self.hand.tracked[0], &rest, &mut self.episode, self.config.arm_ik_max_step);
         }

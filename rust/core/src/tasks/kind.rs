@@ -42,6 +42,9 @@ pub struct TaskOptions {
     /// linear interpolation to `round((n - 1) k) + 1` steps (`Reference::slow_approach`; None = 1,
     /// the human's pace).
     pub approach_slowdown: Option<f64>,
+    /// Adroit: re-solve the reference's root joints within their limits where the slides leave
+    /// their range (`TaskConfig::fit_root_in_range`; None = false, upstream).
+    pub fit_root_in_range: Option<bool>,
 }
 
 /// Largest `approach_slowdown` accepted.
