@@ -8,14 +8,14 @@ the policy's env for the seeds of an evaluation (no stepping), reads each episod
 length, and splits the evaluation's per-episode CSV (from ``vividex evaluate ... --out``) by the
 hold steps left (docs/results.md "Session 20").
 
-    python examples/hold_window_probe.py policies/relocate/<seq>.zip docs/eval_<name>.csv --data ../shared/vividex-data
+    python examples/hold_window_probe.py policies/relocate/<seq>.zip docs/eval_<name>.csv [more CSVs, more policies and their CSVs: pooled] --data ../shared/vividex-data
 """
 
 from __future__ import annotations
 
 
 import numpy as np
-from reach_probe import policy_and_evaluation, policy_test_env, print_split  # the sibling script in examples/
+from reach_probe import per_policy, policy_and_evaluation, policy_test_env, print_split  # the sibling script in examples/
 
 
 def hold_steps_left(policy: str, data: str | None, seeds: list[int]) -> tuple[np.ndarray, int]:
@@ -33,7 +33,15 @@ def hold_steps_left(policy: str, data: str | None, seeds: list[int]) -> tuple[np
 
 def main() -> None:
     a, d = policy_and_evaluation(__doc__)
-    left, horizon = hold_steps_left(a.policy, a.data, [int(s) for s in d["seed"]])
+    horizons: set[int] = set()
+
+    def left_of(policy: str, seeds: list[int]) -> list[int]:
+        left, horizon = hold_steps_left(policy, a.data, seeds)
+        horizons.add(horizon)
+        return list(left)
+
+    left = np.asarray(per_policy(d, left_of))
+    horizon = "/".join(str(h) for h in sorted(horizons))
     dist = d["final_goal_distance"].to_numpy()
     cut = int(np.median(left))
     print(f"hold steps left of {horizon}: mean {left.mean():.1f}, min {left.min()}, max {left.max()}")

@@ -9,7 +9,9 @@ evaluation (no stepping), flags the episodes whose reference root leaves its ran
 evaluation's per-episode CSV (from ``vividex evaluate ... --out``) by that flag and by how far past
 the range the reference goes.
 
-    python examples/reach_probe.py policies/relocate/<seq>.zip docs/eval_<name>.csv [more CSVs, pooled] --data ../shared/vividex-data [--hinges]
+    python examples/reach_probe.py policies/relocate/<seq>.zip docs/eval_<name>.csv [more CSVs] [another .zip and its CSVs ...] --data ../shared/vividex-data [--hinges]
+
+Each policy is followed by its evaluations' CSVs; all their episodes are pooled in the tables.
 
 ``--hinges`` asks whether those goals are reachable at all: it re-solves the six root joints of the
 reference's last frame with the slides kept in range and prints how close the palm and fingertips
@@ -105,10 +107,12 @@ def hinge_reach_error(refs: list[np.ndarray], data: str | None) -> np.ndarray:
 
 
 def policy_and_evaluation(doc: str, hinges: bool = False):
-    """Command line of the probes: (args with policy, eval_csv, data [, hinges]; the evaluation's rows)."""
+    """Command line of the probes: (args with inputs, data [, hinges]; the evaluations' rows, pooled,
+    with a ``policy`` column: the policy .zip each CSV follows on the command line)."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
-    ap.add_argument("policy")
-    ap.add_argument("eval_csv", nargs="+", help="per-episode CSV(s) of `vividex evaluate --out` (several: pooled)")
+    ap.add_argument("inputs", nargs="+", metavar="POLICY_OR_CSV",
+                    help="a policy .zip, then the per-episode CSV(s) of its `vividex evaluate --out`; more policies, "
+                         "each followed by its CSVs, may follow (all pooled)")
     ap.add_argument("--data", default=None, help="data directory (default: $VIVIDEX_DATA)")
     if hinges:
         ap.add_argument("--hinges", action="store_true",
@@ -117,12 +121,33 @@ def policy_and_evaluation(doc: str, hinges: bool = False):
     a = ap.parse_args()
     import pandas as pd
 
-    return a, pd.concat([pd.read_csv(f) for f in a.eval_csv], ignore_index=True)
+    frames, policy = [], None
+    for x in a.inputs:
+        if x.endswith(".zip"):
+            policy = x
+        elif policy is None:
+            ap.error(f"{x!r} comes before any policy .zip")
+        else:
+            frames.append(pd.read_csv(x).assign(policy=policy))
+    if not frames:
+        ap.error("give a policy .zip followed by at least one evaluation CSV")
+    return a, pd.concat(frames, ignore_index=True)
+
+
+def per_policy(d, fn) -> list:
+    """``fn(policy, seeds)`` (a list, one item per seed) for each policy's rows of ``d``; the items in
+    the order of the rows."""
+    out: list = [None] * len(d)
+    for policy in dict.fromkeys(d["policy"]):
+        rows = np.flatnonzero((d["policy"] == policy).to_numpy())
+        for i, item in zip(rows, fn(policy, [int(s) for s in d["seed"].iloc[rows]])):
+            out[i] = item
+    return out
 
 
 def main() -> None:
     a, d = policy_and_evaluation(__doc__, hinges=True)
-    refs = reference_root_qpos(a.policy, a.data, [int(s) for s in d["seed"]])
+    refs = per_policy(d, lambda policy, seeds: reference_root_qpos(policy, a.data, seeds))
     over = reference_root_overshoot(refs, a.data)
     outside = (over > 0).any(axis=1)
     by = over.max(axis=1)  # how far past its range the reference takes the root, largest axis
