@@ -13,9 +13,10 @@ the range the reference goes.
 
 Each policy is followed by its evaluations' CSVs; all their episodes are pooled in the tables.
 
-``--hinges`` asks whether those goals are reachable at all: it re-solves the six root joints of the
-reference's last frame with the slides kept in range and prints how close the palm and fingertips
-get to where the reference puts them.
+``--hinges`` asks whether those goals are reachable at all: it resets the env with
+``fit_root_in_range`` (the six root joints of every frame past the range re-solved with the slides
+in range) and prints how close the palm and fingertips get to where the unclipped reference puts
+them, at the worst frame.
 """
 
 from __future__ import annotations
@@ -76,34 +77,16 @@ def reference_root_overshoot(refs: list[np.ndarray], data: str | None) -> np.nda
     return np.asarray([np.maximum(q[:, :3].max(0) - hi, lo - q[:, :3].min(0)) for q in refs])
 
 
-def hinge_reach_error(refs: list[np.ndarray], data: str | None) -> np.ndarray:
-    """Per reference, how close (m, mean over the palm and five fingertips) the six root joints, slides
-    kept in their range, can put the hand to its last frame (fingers as the reference).
-    The largest overshoot can come before the last frame; then the error here is 0."""
-    from scipy.optimize import minimize
-
-    from vividex_envs._vividex import robot_forward, robot_info
-
-    info = robot_info("adroit", data_dir=data)
-    bounds = [tuple(b) for b in np.asarray(info["joint_limits"])[:6]]
-    bodies = list(info["jpos_bodies"])
-
-    def points(q: np.ndarray) -> np.ndarray:
-        f = robot_forward("adroit", q[None], data_dir=data, links=bodies)
-        return np.stack([f[b][0] for b in bodies])
-
+def root_fit_error(policy: str, data: str | None, seeds: list[int]) -> list[float]:
+    """Per seed, how close (m, mean over the palm and five fingertips, worst frame) the env's
+    ``fit_root_in_range`` refit puts the hand to the unclipped reference (0 inside the range)."""
+    env = policy_test_env(policy, data, fit_root_in_range=True)
     out = []
-    for q in refs:
-        q_ref = q[-1]
-        target = points(q_ref)
-
-        def hand_at(root: np.ndarray) -> np.ndarray:
-            return points(np.concatenate([root, q_ref[6:]]))
-
-        x0 = np.clip(q_ref[:6], [b[0] for b in bounds], [b[1] for b in bounds])
-        r = minimize(lambda x: ((hand_at(x) - target) ** 2).sum(), x0, bounds=bounds, method="L-BFGS-B")
-        out.append(np.linalg.norm(hand_at(r.x) - target, axis=1).mean())
-    return np.asarray(out)
+    for s in seeds:
+        env.reset(seed=s)
+        out.append(float(env.unwrapped.episode_reference()["root_fit_error"]))
+    env.close()
+    return out
 
 
 def policy_and_evaluation(doc: str, hinges: bool = False):
@@ -116,8 +99,8 @@ def policy_and_evaluation(doc: str, hinges: bool = False):
     ap.add_argument("--data", default=None, help="data directory (default: $VIVIDEX_DATA)")
     if hinges:
         ap.add_argument("--hinges", action="store_true",
-                        help="also re-solve the root joints (slides in range) for each episode whose reference leaves "
-                             "the range, and print how close that puts the hand to the reference's last frame")
+                        help="also re-solve the root joints (slides in range, the env's fit_root_in_range) and print "
+                             "how close that puts the hand to the unclipped reference, per band")
     a = ap.parse_args()
     import pandas as pd
 
@@ -157,14 +140,15 @@ def main() -> None:
                        *[(f"... by {name}", m) for name, m in bands], ("all", np.ones_like(outside))])
     print(f"\nlargest overshoot per axis (x, y, z), m: {np.round(over.max(0), 3).tolist()}")
     if a.hinges:
-        print("\nroot re-solved with the slides in range: hand error to the reference's last frame (cm), "
-              "against the policy's final distance (cm)")
+        err = np.asarray(per_policy(d, lambda policy, seeds: root_fit_error(policy, a.data, seeds)))
+        print("\nroot re-solved with the slides in range (fit_root_in_range): hand error to the unclipped reference "
+              "(cm, worst frame), against the policy's final distance (cm)")
         print("| reference past the range by | count | re-solved error, mean / max | policy's final distance, mean |")
         print("|---|---|---|---|")
         for name, m in bands:
             if m.sum():
-                e = hinge_reach_error([q for q, keep in zip(refs, m) if keep], a.data)
-                print(f"| {name} | {m.sum()} | {100 * e.mean():.1f} / {100 * e.max():.1f} | {100 * dist[m].mean():.1f} |")
+                print(f"| {name} | {m.sum()} | {100 * err[m].mean():.1f} / {100 * err[m].max():.1f} "
+                      f"| {100 * dist[m].mean():.1f} |")
 
 
 if __name__ == "__main__":
