@@ -107,6 +107,40 @@ def test_scripted_grasp_sugar_box_protocol1_sequence(data_dir):
     assert r.lift >= 0.099 and r.held_lift >= 0.095 and r.slip < 0.01
 
 
+def test_learned_grasp_lifts_and_carries_the_protocol1_sugar_box(data_dir):
+    """The scripted pinch of this sequence drops the box (the xfail above); the committed
+    policy's grasp, learnt from the mustard bottle's policy (docs/results.md, session 24), lifts
+    the 0.90 kg box off the table, keeps it in the hand and brings it within 10 cm of the goal
+    (test mode, stage 2: a novel placement and goal per seed)."""
+    from pathlib import Path
+
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    from vividex_envs.rl.evaluate import load_policy_metadata
+
+    policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1['004_sugar_box']}.zip"
+    kw = load_policy_metadata(policy)["env_kwargs"]
+    env = gym.make("ViViDex-Relocate-v0", data_dir=str(data_dir), mode="test", stage=2, **kw)
+    model = PPO.load(policy, device="cpu")
+    for seed in (0, 1, 2):
+        obs, info = env.reset(seed=seed)
+        z0 = float(info["object_com"][2])
+        top, contact_steps, steps = z0, 0, 0
+        while True:
+            obs, _, te, tr, info = env.step(np.clip(model.predict(obs, deterministic=True)[0], -1, 1))
+            top = max(top, float(info["object_com"][2]))
+            steps += 1
+            contact_steps += bool(info["robot_object_contact"]) and not bool(info["object_table_contact"])
+            if te or tr:
+                break
+        assert tr and not te, f"seed {seed}: the episode ran to its end"
+        assert top - z0 > 0.10, f"seed {seed}: the box rose {100 * (top - z0):.1f} cm"
+        assert info["robot_object_contact"] and not info["object_table_contact"], f"seed {seed}: held at the end"
+        assert contact_steps > steps // 3, f"seed {seed}: in the hand, off the table, {contact_steps} of {steps} steps"
+        assert info["goal_distance"] < 0.10, f"seed {seed}: {100 * info['goal_distance']:.1f} cm from the goal"
+
+
 @pytest.mark.parametrize("obj", GRASP_OBJECTS)
 def test_grasp_also_holds_at_5ms_x5_substeps(data_dir, obj):
     """The faster setting used by the 'fast' training preset keeps the grasp."""
