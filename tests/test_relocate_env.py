@@ -301,6 +301,37 @@ def test_train_mode_terminates_on_pregrasp_failure(data_dir):
     assert steps == env.unwrapped.episode_reference()["pregrasp_steps"] or info["robot_object_contact"]
 
 
+
+def test_slowed_open_approach_replay_lifts_the_can_once_pregrasp_contact_does_not_terminate(data_dir):
+    """The fast preset's zero-residual replay with the approach slowed 3x and the fingers 35 % open
+    relocates the can in test mode, but its last approach steps touch the can, so upstream's
+    train-mode rule ends every such episode in the pre-grasp; with `pregrasp_contact_terminates`
+    off the same replay gets past the pre-grasp and lifts (docs/results.md, "Session 25")."""
+    kw = dict(action_mode="residual", residual_scale=0.3, grasp_squeeze=1.0, hand_init="reference",
+              sim={"timestep": 0.005, "substeps": 5}, tail_ease_steps=8, fit_root_in_range=True,
+              approach_slowdown=3.0, approach_open=0.35)
+
+    def replay(mode, reward):
+        env = real_env(data_dir, "005_tomato_soup_can", mode=mode, stage=0, **kw, reward=reward)
+        env.reset(seed=0)
+        p = env.unwrapped.episode_reference()["pregrasp_steps"]
+        steps, contact_in_pregrasp = 0, False
+        while True:
+            _, _, te, tr, info = env.step(np.zeros(30, np.float32))
+            steps += 1
+            contact_in_pregrasp |= steps <= p and bool(info["robot_object_contact"])
+            if te or tr:
+                return steps, p, te, contact_in_pregrasp, env.unwrapped.metrics()
+
+    steps, p, te, contact, m = replay("train", {"gate_hand_term": False})
+    assert te and steps < p and contact and m["max_lift"] < 0.005
+    steps, p, _, contact, m = replay("train", {"gate_hand_term": False, "pregrasp_contact_terminates": False})
+    assert contact and steps > p + 20 and m["pregrasp_success"] == 1.0 and m["max_lift"] > 0.02
+    _, _, _, _, m = replay("test", {"gate_hand_term": False})
+    assert m["SR10"] == 1.0 and m["max_lift"] > 0.05
+    with pytest.raises(TypeError):
+        real_env(data_dir, "005_tomato_soup_can", reward={"pregrasp_contact_terminates": 1.5})
+
 def test_test_mode_runs_fixed_length(data_dir):
     env = real_env(data_dir, mode="test")
     env.reset(seed=0)

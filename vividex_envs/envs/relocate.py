@@ -273,6 +273,10 @@ class RelocateEnv(gym.Env):
     x_object) / tau|^2 there: a goal approach at a speed proportional to the distance, which
     stops at the goal instead of overshooting it (ours, default 0; docs/results.md "Session 19");
     `hold_approach_time` sets tau (s, default 0.1 = 4 control steps; docs/results.md "Session 21").
+    `pregrasp_contact_terminates` (default true, [MJ]; false in the SAPIEN variant) ends a
+    train-mode episode on any hand-object contact in the pre-grasp; ours: off with
+    `approach_slowdown`, whose slowed approach touches the object in its last steps
+    (docs/results.md "Session 25").
 
     ## Starting State
     Hand at qpos = 0 (forearm at (0, -0.7, 0.2)); object at the reference's first manipulation pose
@@ -290,7 +294,8 @@ class RelocateEnv(gym.Env):
     `info["episode_metrics"]` at the end of an episode with E_o, E_h, SR_o, SR_h (spec section 7).
 
     ## Episode End
-    `mode="train"`: terminated on hand-object contact or failure during pre-grasp, object error
+    `mode="train"`: terminated on hand-object contact (unless `pregrasp_contact_terminates` is
+    off) or failure during pre-grasp, object error
     >= 25 cm or imitation failure during manipulation, lost contact after imitation success;
     truncated after 60 steps. `mode="test"`: only truncation after 60 steps.
 

@@ -112,6 +112,7 @@ fn make_spec(
             match key.as_str() {
                 "gate_on_contact" => p.gate_on_contact = b()?,
                 "gate_hand_term" => p.gate_hand_term = b()?,
+                "pregrasp_contact_terminates" => p.pregrasp_contact_terminates = b()?,
                 "use_pregrasp_hand_reward" => p.use_pregrasp_hand_reward = b()?,
                 "use_manipulation_hand_reward" => p.use_manipulation_hand_reward = b()?,
                 "hand_weight" => p.hand_weight = f()?,
@@ -152,7 +153,7 @@ fn make_spec(
                         "reward option",
                         other,
                         &[
-                            "gate_on_contact", "gate_hand_term", "use_pregrasp_hand_reward",
+                            "gate_on_contact", "gate_hand_term", "pregrasp_contact_terminates", "use_pregrasp_hand_reward",
                             "use_manipulation_hand_reward", "hand_weight", "object_weight",
                             "contact_weight", "lift_bonus", "pregrasp_scale", "pregrasp_success_err", "qvel_penalty",
                             "hold_qvel_penalty", "hold_object_speed_penalty", "hold_approach_penalty",

@@ -742,8 +742,9 @@ impl ImitationTask {
         let sapien = r.variant == RewardVariant::Sapien;
         let mut terminated = false;
         if eval.stage == Stage::PreGrasp as u8 {
-            // [SP] (spec section 2) terminates the pre-grasp only on failure at its last step.
-            if train && eval.robot_object_contact && !sapien {
+            // [MJ] terminates on any pre-grasp contact; [SP] (spec section 2) only on failure at
+            // the pre-grasp's last step (`pregrasp_contact_terminates` false).
+            if train && eval.robot_object_contact && r.pregrasp_contact_terminates {
                 terminated = true;
             }
             if t == p {
@@ -1132,5 +1133,7 @@ mod tests {
         assert!((p.yaw_range.to_degrees() - 15.0).abs() < 1e-12);
         let r = RewardParams::sapien();
         assert!(!r.gate_hand_term && r.object_termination_err == 0.15 && r.variant == RewardVariant::Sapien);
+        // [SP] does not end the pre-grasp on contact; [MJ] does.
+        assert!(!r.pregrasp_contact_terminates && RewardParams::default().pregrasp_contact_terminates);
     }
 }

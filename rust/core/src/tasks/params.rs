@@ -47,6 +47,12 @@ pub struct RewardParams {
     pub gate_on_contact: bool,
     /// Upstream gating: hand term only while the object is within `hand_gate_radius`. Default true ([MJ]).
     pub gate_hand_term: bool,
+    /// Train-mode termination on any hand-object contact during the pre-grasp. Default true ([MJ]
+    /// `get_termination`); false in [SP] (spec section 2). Ours, off for the Adroit hand with
+    /// `approach_slowdown`: the slowed approach touches the object in its last steps, so upstream's
+    /// rule ends every episode of the zero-residual replay that relocates the can in test mode
+    /// (docs/results.md, "Session 25").
+    pub pregrasp_contact_terminates: bool,
     /// Ablation switches of [P] Table I: R1 drops the hand reward in pre-grasp, R2 in manipulation.
     pub use_pregrasp_hand_reward: bool,
     pub use_manipulation_hand_reward: bool,
@@ -168,6 +174,7 @@ impl Default for RewardParams {
             hand_gate_radius: 0.01,
             gate_on_contact: true,
             gate_hand_term: true,
+            pregrasp_contact_terminates: true,
             use_pregrasp_hand_reward: true,
             use_manipulation_hand_reward: true,
             qvel_penalty: 0.0,
@@ -187,6 +194,7 @@ impl RewardParams {
     pub fn sapien() -> Self {
         Self {
             gate_hand_term: false,
+            pregrasp_contact_terminates: false,
             object_termination_err: sapien::OBJECT_TERMINATION_ERR,
             qvel_penalty: sapien::QVEL_PENALTY,
             variant: RewardVariant::Sapien,
