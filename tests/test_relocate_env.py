@@ -332,6 +332,28 @@ def test_slowed_open_approach_replay_lifts_the_can_once_pregrasp_contact_does_no
     with pytest.raises(TypeError):
         real_env(data_dir, "005_tomato_soup_can", reward={"pregrasp_contact_terminates": 1.5})
 
+def test_object_err_scale_sets_the_object_terms_exponent_and_leaves_the_physics(data_dir):
+    """reward_object = 10 exp(-s x) with x the pose error: the same replay under s = 20 and the
+    default 50 gives (r20 / 10) = (r50 / 10) ** (20 / 50) at every step with contact."""
+    kw = dict(mode="test", stage=0, action_mode="residual", residual_scale=0.3, grasp_squeeze=1.0,
+              hand_init="reference", approach_slowdown=3.0, approach_open=0.35)
+    envs = [real_env(data_dir, "005_tomato_soup_can", **kw, reward={"object_err_scale": s}) for s in (50.0, 20.0)]
+    for env in envs:
+        env.reset(seed=0)
+    checked = 0
+    for _ in range(envs[0].unwrapped.horizon):
+        (o50, _, _, tr, i50), (o20, _, _, _, i20) = (env.step(np.zeros(30, np.float32)) for env in envs)
+        np.testing.assert_array_equal(o50, o20)
+        if i50["reward_object"] > 1e-3:
+            np.testing.assert_allclose(i20["reward_object"] / 10, (i50["reward_object"] / 10) ** 0.4, rtol=1e-9)
+            checked += 1
+        if tr:
+            break
+    assert checked > 20
+    with pytest.raises(ValueError, match="object_err_scale"):
+        real_env(data_dir, "005_tomato_soup_can", reward={"object_err_scale": 0.0})
+
+
 def test_test_mode_runs_fixed_length(data_dir):
     env = real_env(data_dir, mode="test")
     env.reset(seed=0)

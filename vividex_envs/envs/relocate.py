@@ -261,7 +261,9 @@ class RelocateEnv(gym.Env):
 
     The terms sum to the reward. `reward={...}` overrides: `gate_on_contact`, `gate_hand_term`,
     `use_pregrasp_hand_reward`, `use_manipulation_hand_reward` (the paper's Table I ablations),
-    weights `hand_weight`, `object_weight`, `contact_weight`, `lift_bonus`, `pregrasp_scale`, and
+    weights `hand_weight`, `object_weight`, `contact_weight`, `lift_bonus`, `pregrasp_scale`, the
+    object term's exponent `object_err_scale` (1/m, default 50 = alpha1; ours: a smaller one gives
+    the term a gradient at 5-10 cm, docs/results.md "Session 25"), and
     `pregrasp_success_err`, the radius (m) of the pre-grasp check (default 0.05, [MJ]
     hand_finger_err_thresh; ours: with `approach_open` the opened fingertips sit further from the
     reference's, docs/allegro.md "Session 13"). `qvel_penalty` w adds `reward_penalty` =

@@ -120,9 +120,13 @@ fn make_spec(
                 "contact_weight" => p.contact_weight = f()?,
                 "lift_bonus" => p.lift_bonus = f()?,
                 "pregrasp_scale" => p.pregrasp_scale = f()?,
-                "pregrasp_success_err" | "hold_approach_time" => {
+                "pregrasp_success_err" | "hold_approach_time" | "object_err_scale" => {
                     let x = f()?;
-                    let unit = if key == "hold_approach_time" { "s" } else { "m" };
+                    let unit = match key.as_str() {
+                        "hold_approach_time" => "s",
+                        "object_err_scale" => "1/m",
+                        _ => "m",
+                    };
                     if !(x > 0.0 && x.is_finite()) {
                         return Err(to_py(VividexError::Value(format!(
                             "reward option {key} must be positive and finite ({unit}), got {x}"
@@ -130,6 +134,7 @@ fn make_spec(
                     }
                     match key.as_str() {
                         "pregrasp_success_err" => p.pregrasp_success_err = x,
+                        "object_err_scale" => p.object_err_scale = x,
                         _ => p.hold_approach_time = x,
                     }
                 }
@@ -155,7 +160,7 @@ fn make_spec(
                         &[
                             "gate_on_contact", "gate_hand_term", "pregrasp_contact_terminates", "use_pregrasp_hand_reward",
                             "use_manipulation_hand_reward", "hand_weight", "object_weight",
-                            "contact_weight", "lift_bonus", "pregrasp_scale", "pregrasp_success_err", "qvel_penalty",
+                            "contact_weight", "lift_bonus", "pregrasp_scale", "pregrasp_success_err", "object_err_scale", "qvel_penalty",
                             "hold_qvel_penalty", "hold_object_speed_penalty", "hold_approach_penalty",
                             "hold_approach_time", "variant",
                         ],
