@@ -25,12 +25,4 @@ T0=$(date +%s)
   --env-kwargs '{"reward": {"gate_hand_term": false}, "fit_root_in_range": true}' \
   --data-dir "$DATA" --steps "$P1_STEPS" --out "$OUT/p1" --eval-every 100000 --eval-episodes 10 \
   --checkpoint-every 100000 --no-progress > "$OUT/p1.log" 2>&1
-T1=$(date +%s); LEFT=$(( BUDGET - (T1 - T0) ))
-STEPS=$(python -c "print(max(2048, int(0.85 * $LEFT * $P1_STEPS / max(1, $T1 - $T0)) // 2048 * 2048))")
-echo "phase 1: $((T1 - T0)) s; phase 2: $STEPS env steps in the $LEFT s left"
-"${PIN[@]}" vividex train-state --init-from "$OUT/p1/last.zip" --log-std -2.0 \
-  --preset-overrides '{"learning_rate": 1e-4, "lr_schedule": "linear"}' \
-  --env-kwargs "{\"fit_root_in_range\": true, \"reward\": $HOLD}" \
-  --data-dir "$DATA" --steps "$STEPS" --out "$OUT/p2" --eval-every 100000 --eval-episodes 10 \
-  --checkpoint-every 100000 --no-progress > "$OUT/p2.log" 2>&1
-T2=$(date +%s); echo "total $((T2 - T0)) s (phase 1 $((T1 - T0)) s, phase 2 $((T2 - T1)) s); policy $OUT/p2/last.zip"
+source "$(dirname "$0")/one_hour_phase2.sh"
