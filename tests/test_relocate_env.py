@@ -301,7 +301,6 @@ def test_train_mode_terminates_on_pregrasp_failure(data_dir):
     assert steps == env.unwrapped.episode_reference()["pregrasp_steps"] or info["robot_object_contact"]
 
 
-
 def test_slowed_open_approach_replay_lifts_the_can_once_pregrasp_contact_does_not_terminate(data_dir):
     """The fast preset's zero-residual replay with the approach slowed 3x and the fingers 35 % open
     relocates the can in test mode, but its last approach steps touch the can, so upstream's
@@ -331,6 +330,7 @@ def test_slowed_open_approach_replay_lifts_the_can_once_pregrasp_contact_does_no
     assert m["SR10"] == 1.0 and m["max_lift"] > 0.05
     with pytest.raises(TypeError):
         real_env(data_dir, "005_tomato_soup_can", reward={"pregrasp_contact_terminates": 1.5})
+
 
 def test_object_err_scale_sets_the_object_terms_exponent_and_leaves_the_physics(data_dir):
     """reward_object = 10 exp(-s x) with x the pose error: the same replay under s = 20 and the
