@@ -2,19 +2,20 @@
 kwargs, with and without the slowed, open-handed approach (task options ``approach_slowdown`` and
 ``approach_open``): what PPO starts from (docs/results.md, "Session 25").
 
-    python examples/approach_replay_probe.py [--episodes 10] [--slowdown 3] [--data ../shared/vividex-data]
+    python examples/approach_replay_probe.py [--episodes 10] [--slowdown 3] [--open B] [--squeeze S] \
+        [--data ../shared/vividex-data]
 
 Prints a markdown table (means over seeded stage 2 test-mode episodes): SR10, SR3, the largest lift
-and the pre-grasp success. ``approach_open`` is 0.35 except for the large clamp (0.2).
+and the pre-grasp success. ``approach_open`` is 0.35 except for the large clamp (0.2) unless
+``--open`` sets it for all; ``--squeeze`` replaces the preset's ``grasp_squeeze`` (1 rad).
 """
 from __future__ import annotations
 
 import argparse
 
-import gymnasium as gym
 import numpy as np
+from pregrasp_window_probe import replay  # the same zero-residual test-mode episode
 
-import vividex_envs  # noqa: F401  (registers the envs)
 from vividex_envs.rl.presets import get_preset
 
 SEQUENCES = {  # object: (first Protocol #1 sequence, approach_open)
@@ -27,16 +28,8 @@ SEQUENCES = {  # object: (first Protocol #1 sequence, approach_open)
 KEYS = ("SR10", "SR3", "max_lift", "pregrasp_success")
 
 
-def replay(kwargs: dict, data: str, episodes: int) -> dict[str, float]:
-    rows = []
-    for seed in range(episodes):
-        env = gym.make("ViViDex-Relocate-v0", **kwargs, data_dir=data, mode="test", stage=2)
-        env.reset(seed=seed)
-        for _ in range(env.unwrapped.horizon):
-            _, _, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape, np.float32))
-            if terminated or truncated:
-                break
-        rows.append(env.unwrapped.metrics())
+def replay_mean(kwargs: dict, data: str, episodes: int) -> dict[str, float]:
+    rows = [replay(kwargs, data, seed) for seed in range(episodes)]
     return {k: float(np.mean([r[k] for r in rows])) for k in KEYS}
 
 
@@ -44,16 +37,21 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--slowdown", type=float, default=3.0)
+    ap.add_argument("--open", type=float, default=None, help="approach_open for every object")
+    ap.add_argument("--squeeze", type=float, default=None, help="grasp_squeeze (rad)")
     ap.add_argument("--data", default="../shared/vividex-data")
     args = ap.parse_args()
     base = {**get_preset("fast").env_kwargs(), "fit_root_in_range": True}
+    if args.squeeze is not None:
+        base["grasp_squeeze"] = args.squeeze
     print("| object | approach | SR10 | SR3 | max lift (cm) | pre-grasp success |")
     print("|---|---|---|---|---|---|")
     for name, (seq, open_) in SEQUENCES.items():
+        open_ = open_ if args.open is None else args.open
         for label, extra in (("human pace, fingers as retargeted", {}),
                              (f"slowdown {args.slowdown:g}, open {open_:g}",
                               {"approach_slowdown": args.slowdown, "approach_open": open_})):
-            m = replay({**base, **extra, "trajectory": seq}, args.data, args.episodes)
+            m = replay_mean({**base, **extra, "trajectory": seq}, args.data, args.episodes)
             print(f"| {name} | {label} | {m['SR10']:.2f} | {m['SR3']:.2f} | {100 * m['max_lift']:.1f} | {m['pregrasp_success']:.2f} |",
                   flush=True)
 
