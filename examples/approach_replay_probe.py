@@ -3,11 +3,13 @@ kwargs, with and without the slowed, open-handed approach (task options ``approa
 ``approach_open``): what PPO starts from (docs/results.md, "Session 25").
 
     python examples/approach_replay_probe.py [--episodes 10] [--slowdown 3] [--open B] [--squeeze S] \
-        [--data ../shared/vividex-data]
+        [--servo GAIN,DAMPING] [--data ../shared/vividex-data]
 
 Prints a markdown table (means over seeded stage 2 test-mode episodes): SR10, SR3, the largest lift
 and the pre-grasp success. ``approach_open`` is 0.35 except for the large clamp (0.2) unless
-``--open`` sets it for all; ``--squeeze`` replaces the preset's ``grasp_squeeze`` (1 rad).
+``--open`` sets it for all; ``--squeeze`` replaces the preset's ``grasp_squeeze`` (1 rad);
+``--servo 4,0.36`` adds a third row per object, the slowed replay with the object servo (env
+``object_servo``, docs/results.md "Session 26").
 """
 from __future__ import annotations
 
@@ -39,6 +41,7 @@ def main() -> None:
     ap.add_argument("--slowdown", type=float, default=3.0)
     ap.add_argument("--open", type=float, default=None, help="approach_open for every object")
     ap.add_argument("--squeeze", type=float, default=None, help="grasp_squeeze (rad)")
+    ap.add_argument("--servo", default=None, help="object_servo gain,damping (s) for a third row")
     ap.add_argument("--data", default="../shared/vividex-data")
     args = ap.parse_args()
     base = {**get_preset("fast").env_kwargs(), "fit_root_in_range": True}
@@ -48,9 +51,12 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name, (seq, open_) in SEQUENCES.items():
         open_ = open_ if args.open is None else args.open
-        for label, extra in (("human pace, fingers as retargeted", {}),
-                             (f"slowdown {args.slowdown:g}, open {open_:g}",
-                              {"approach_slowdown": args.slowdown, "approach_open": open_})):
+        slowed = {"approach_slowdown": args.slowdown, "approach_open": open_}
+        rows = [("human pace, fingers as retargeted", {}), (f"slowdown {args.slowdown:g}, open {open_:g}", slowed)]
+        if args.servo:
+            servo = [float(x) for x in args.servo.split(",")]
+            rows.append((f"slowdown {args.slowdown:g}, open {open_:g}, object servo {args.servo}", {**slowed, "object_servo": servo}))
+        for label, extra in rows:
             m = replay_mean({**base, **extra, "trajectory": seq}, args.data, args.episodes)
             print(f"| {name} | {label} | {m['SR10']:.2f} | {m['SR3']:.2f} | {100 * m['max_lift']:.1f} | {m['pregrasp_success']:.2f} |",
                   flush=True)

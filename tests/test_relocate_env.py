@@ -332,6 +332,69 @@ def test_slowed_open_approach_replay_lifts_the_can_once_pregrasp_contact_does_no
         real_env(data_dir, "005_tomato_soup_can", reward={"pregrasp_contact_terminates": 1.5})
 
 
+def test_object_servo_brings_the_replayed_can_to_the_goal_and_rejects_bad_values(data_dir):
+    """The slowed, open-handed zero-residual replay lifts the can but ends it 6-10 cm from the goal:
+    the slide servos sag and swing with the can once the reference stops. The object servo
+    (`object_servo`, gain 4, damping 0.36 s) ends the same replay within 3 cm of the goal; before
+    the lift it leaves the servo targets as they were (docs/results.md, "Session 26")."""
+    kw = dict(mode="test", stage=2, action_mode="residual", residual_scale=0.3, grasp_squeeze=1.0,
+              hand_init="reference", sim={"timestep": 0.005, "substeps": 5}, tail_ease_steps=8,
+              fit_root_in_range=True, approach_slowdown=3.0, approach_open=0.35, reward={"gate_hand_term": False})
+
+    def replay(servo, seed):
+        env = real_env(data_dir, "005_tomato_soup_can", **kw, object_servo=servo)
+        env.reset(seed=seed)
+        slides = []
+        while True:
+            _, _, te, tr, info = env.step(np.zeros(30, np.float32))
+            slides.append(np.asarray(env.unwrapped._task.qpos())[:3])
+            if te or tr:
+                goal = np.asarray(env.unwrapped.episode_reference()["goal"])
+                return np.linalg.norm(np.asarray(info["object_pos"]) - goal), np.array(slides)
+
+    for seed in (0, 1):
+        plain, slides_plain = replay(None, seed)
+        served, slides_served = replay((4.0, 0.36), seed)
+        assert plain > 0.05 and served < 0.03, (seed, plain, served)
+        # The root slides follow the plain replay's through the pre-grasp (the can still on the
+        # table), then the servo moves them.
+        np.testing.assert_array_equal(slides_served[:30], slides_plain[:30])
+        assert np.abs(slides_served[-1] - slides_plain[-1]).max() > 0.01
+    for bad in ((1.0,), (-1.0, 0.1), (1.0, float("nan")), "strong"):
+        with pytest.raises(ValueError, match="object_servo"):
+            real_env(data_dir, "005_tomato_soup_can", action_mode="residual", object_servo=bad)
+    with pytest.raises(ValueError, match="object_servo needs hand 'adroit' with action_mode 'residual'"):
+        real_env(data_dir, "005_tomato_soup_can", object_servo=(4.0, 0.36))
+
+
+def test_imitation_success_err_lets_a_lagging_train_episode_reach_the_hold_phase(data_dir):
+    """In train mode the served replay of the can ends the episode at the end of the reference:
+    the can trails the reference's 2 cm steps to the goal by over 10 cm there, past upstream's 5 cm
+    imitation check. With `imitation_success_err` 0.2 m the episode runs to the horizon and
+    spends its last steps in the hold phase near the goal (docs/results.md, "Session 26")."""
+    kw = dict(mode="train", stage=0, action_mode="residual", residual_scale=0.3, grasp_squeeze=1.0,
+              hand_init="reference", sim={"timestep": 0.005, "substeps": 5}, tail_ease_steps=8,
+              fit_root_in_range=True, approach_slowdown=3.0, approach_open=0.35, object_servo=(4.0, 0.36))
+
+    def replay(reward):
+        env = real_env(data_dir, "005_tomato_soup_can", **kw,
+                       reward={"gate_hand_term": False, "pregrasp_contact_terminates": False, **reward})
+        env.reset(seed=0)
+        stages = []
+        while True:
+            _, _, te, tr, info = env.step(np.zeros(30, np.float32))
+            stages.append(int(info["stage"]))
+            if te or tr:
+                return te, len(stages), stages, info
+
+    te, steps, stages, info = replay({})
+    assert te and steps < 70 and 2 not in stages and info["object_error"] > 0.1
+    te, steps, stages, info = replay({"imitation_success_err": 0.2})
+    assert not te and steps == 80 and stages[-1] == 2 and info["goal_distance"] < 0.03
+    with pytest.raises(ValueError, match="imitation_success_err must be positive"):
+        real_env(data_dir, "005_tomato_soup_can", reward={"imitation_success_err": 0.0})
+
+
 def test_object_err_scale_sets_the_object_terms_exponent_and_leaves_the_physics(data_dir):
     """reward_object = 10 exp(-s x) with x the pose error: the same replay under s = 20 and the
     default 50 gives (r20 / 10) = (r50 / 10) ** (20 / 50) at every step with contact."""

@@ -109,9 +109,10 @@ def test_scripted_grasp_sugar_box_protocol1_sequence(data_dir):
 
 def test_learned_grasp_lifts_and_carries_the_protocol1_sugar_box(data_dir):
     """The scripted pinch of this sequence drops the box (the xfail above); the committed
-    policy's grasp, learnt from the mustard bottle's policy (docs/results.md, session 24), lifts
-    the 0.90 kg box off the table, keeps it in the hand and brings it within 10 cm of the goal
-    (test mode, stage 2: a novel placement and goal per seed)."""
+    policy's grasp, learnt from the mustard bottle's policy (docs/results.md, session 24) and
+    fine-tuned with the object servo (session 26), lifts the 0.90 kg box off the table by over
+    8 cm, keeps it in the hand and brings it within 3 cm of the goal (test mode, stage 2: a novel
+    placement and goal per seed)."""
     from pathlib import Path
 
     import gymnasium as gym
@@ -135,10 +136,10 @@ def test_learned_grasp_lifts_and_carries_the_protocol1_sugar_box(data_dir):
             if te or tr:
                 break
         assert tr and not te, f"seed {seed}: the episode ran to its end"
-        assert top - z0 > 0.10, f"seed {seed}: the box rose {100 * (top - z0):.1f} cm"
+        assert top - z0 > 0.08, f"seed {seed}: the box rose {100 * (top - z0):.1f} cm"
         assert info["robot_object_contact"] and not info["object_table_contact"], f"seed {seed}: held at the end"
         assert contact_steps > steps // 3, f"seed {seed}: in the hand, off the table, {contact_steps} of {steps} steps"
-        assert info["goal_distance"] < 0.10, f"seed {seed}: {100 * info['goal_distance']:.1f} cm from the goal"
+        assert info["goal_distance"] < 0.03, f"seed {seed}: {100 * info['goal_distance']:.1f} cm from the goal"
 
 
 @pytest.mark.parametrize("obj", GRASP_OBJECTS)

@@ -120,7 +120,7 @@ fn make_spec(
                 "contact_weight" => p.contact_weight = f()?,
                 "lift_bonus" => p.lift_bonus = f()?,
                 "pregrasp_scale" => p.pregrasp_scale = f()?,
-                "pregrasp_success_err" | "hold_approach_time" | "object_err_scale" => {
+                "pregrasp_success_err" | "imitation_success_err" | "hold_approach_time" | "object_err_scale" => {
                     let x = f()?;
                     let unit = match key.as_str() {
                         "hold_approach_time" => "s",
@@ -134,6 +134,7 @@ fn make_spec(
                     }
                     match key.as_str() {
                         "pregrasp_success_err" => p.pregrasp_success_err = x,
+                        "imitation_success_err" => p.imitation_success_err = x,
                         "object_err_scale" => p.object_err_scale = x,
                         _ => p.hold_approach_time = x,
                     }
@@ -160,7 +161,7 @@ fn make_spec(
                         &[
                             "gate_on_contact", "gate_hand_term", "pregrasp_contact_terminates", "use_pregrasp_hand_reward",
                             "use_manipulation_hand_reward", "hand_weight", "object_weight",
-                            "contact_weight", "lift_bonus", "pregrasp_scale", "pregrasp_success_err", "object_err_scale", "qvel_penalty",
+                            "contact_weight", "lift_bonus", "pregrasp_scale", "pregrasp_success_err", "imitation_success_err", "object_err_scale", "qvel_penalty",
                             "hold_qvel_penalty", "hold_object_speed_penalty", "hold_approach_penalty",
                             "hold_approach_time", "variant",
                         ],
@@ -178,7 +179,7 @@ fn make_spec(
     Ok(spec)
 }
 
-/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`, `approach_slowdown`; Allegro: `arm_ik_max_step`; Adroit: `fit_root_in_range`); `None` values mean the default.
+/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`, `approach_slowdown`; Allegro: `arm_ik_max_step`; Adroit: `fit_root_in_range`, `object_servo`); `None` values mean the default.
 fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
     let mut o = TaskOptions::default();
     for (k, v) in d.iter() {
@@ -192,11 +193,12 @@ fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
             "arm_ik_max_step" => o.arm_ik_max_step = v.extract()?,
             "approach_slowdown" => o.approach_slowdown = v.extract()?,
             "fit_root_in_range" => o.fit_root_in_range = v.extract()?,
+            "object_servo" => o.object_servo = v.extract()?,
             other => {
                 return Err(to_py(VividexError::unknown(
                     "task option",
                     other,
-                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window", "arm_ik_max_step", "approach_slowdown", "fit_root_in_range"],
+                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window", "arm_ik_max_step", "approach_slowdown", "fit_root_in_range", "object_servo"],
                 )))
             }
         }

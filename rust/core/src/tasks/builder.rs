@@ -1,6 +1,6 @@
 //! From user-facing arguments (task name, object, trajectory, data dir...) to a ready task.
 
-use super::imitation::{ActionMode, HandInit, ImitationTask, Mode, TaskConfig};
+use super::imitation::{ActionMode, HandInit, ImitationTask, Mode, ObjectServo, TaskConfig};
 use super::kind::{TaskKind, TaskOptions};
 use super::params::RewardParams;
 use crate::builtin;
@@ -164,6 +164,7 @@ fn task_config(spec: &EnvSpec, kind: TaskKind, mut params: TaskParams, hand: Han
         approach_open: spec.task_options.approach_open.unwrap_or(0.0),
         arm_ik_max_step: spec.task_options.arm_ik_max_step,
         fit_root_in_range: spec.task_options.fit_root_in_range.unwrap_or(false),
+        object_servo: spec.task_options.object_servo.map(|(gain, damping)| ObjectServo { gain, damping }),
         hand_init: spec.hand_init,
         hand,
     }

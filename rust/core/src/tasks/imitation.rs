@@ -137,6 +137,9 @@ pub struct TaskConfig {
     /// servos clip the slides). Ours: far goals take the moved reference 10-20 cm past the slides'
     /// range, where the committed policies reach SR3 0.02 (docs/results.md, "Session 22").
     pub fit_root_in_range: bool,
+    /// Adroit with residual actions: feedback of the object's position error onto the root
+    /// slides' servo targets once the object is lifted ([`ObjectServo`]); `None` = off (upstream).
+    pub object_servo: Option<ObjectServo>,
     /// Where the hand starts an episode.
     pub hand_init: HandInit,
     /// The robot: the Adroit hand ([MJ]) or the UR5 + Allegro ([SP]).
@@ -146,6 +149,30 @@ pub struct TaskConfig {
 /// Steps after the end of the pre-grasp during which `approach_open` still opens the fingers (ours:
 /// the open-hand replay of docs/allegro.md closes the hand 3 steps after the pre-grasp).
 pub const APPROACH_OPEN_EXTRA_STEPS: usize = 3;
+
+/// The object servo (ours; task option `object_servo`): from the end of the pre-grasp on, while
+/// the object's centre of mass is [`OBJECT_SERVO_LIFT`] or more above its start, the root slides'
+/// targets move the palm by `u = gain (p_ref - p) - damping v` (world frame, m), with `p` and `v`
+/// the object's position and velocity and `p_ref` the reference object position one step ahead
+/// (the observation's first future pose); each slide's share is bounded like a residual
+/// (`residual_scale` of its half range) and added to the policy's target before the clip to the
+/// slide's range. The kp 175, damping 20 slide servos swing with the hand and a held object
+/// when the reference stops (the can's vertical slide, seed 1 of a trained policy: 1 cm above
+/// its target, then 3 cm below it 12 steps later), so the object ends 5-10 cm from the goal; the
+/// servo turns the zero-residual replay into an object-position controller (docs/results.md,
+/// "Session 26"). `reference_actions()` does not
+/// include it (it depends on the state).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObjectServo {
+    /// Metres of palm correction per metre of object error.
+    pub gain: f64,
+    /// Seconds: metres of correction per m/s of object velocity (subtracted; damps the swing).
+    pub damping: f64,
+}
+
+/// Height (m) of the object's centre of mass above its start from which the object servo acts
+/// (ours: a held object; below it the servo would chase an object still on the table).
+pub const OBJECT_SERVO_LIFT: f64 = 0.01;
 
 /// Initial hand configuration at reset.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -398,6 +425,16 @@ impl ImitationTask {
         }
         if config.fit_root_in_range && config.hand != Hand::Adroit {
             return Err(VividexError::Value("fit_root_in_range is an option of hand 'adroit' (the UR5 + Allegro reference is solved by the arm IK)".into()));
+        }
+        if let Some(servo) = config.object_servo {
+            if config.hand != Hand::Adroit || !matches!(config.action_mode, ActionMode::Residual { .. }) {
+                return Err(VividexError::Value("object_servo needs hand 'adroit' with action_mode 'residual' (it moves the root slides' targets)".into()));
+            }
+            for (what, v) in [("gain", servo.gain), ("damping", servo.damping)] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(VividexError::Value(format!("object_servo {what} must be a finite number >= 0, got {v}")));
+                }
+            }
         }
         if config.hand == Hand::Adroit && config.reward.variant == RewardVariant::Sapien {
             return Err(VividexError::Value("reward variant 'sapien' needs hand 'allegro' (its penalties track an arm)".into()));
@@ -684,6 +721,49 @@ impl ImitationTask {
         v
     }
 
+    /// Adds the [`ObjectServo`]'s palm correction to the root slides' targets `ctrl` (each share
+    /// within the slide's residual bound, the sum clipped to its control range); nothing before
+    /// the end of the pre-grasp or below the lift height.
+    fn apply_object_servo(&self, servo: ObjectServo, ctrl: &mut [f64]) {
+        if self.state.t < self.episode.pregrasp_steps() {
+            return;
+        }
+        let (Some(com), Some(pose), Some((v, _))) = (self.scene.object_com(), self.scene.object_pose(), self.scene.object_velocity()) else {
+            return;
+        };
+        if com.z < self.state.object_com_z0 + OBJECT_SERVO_LIFT {
+            return;
+        }
+        let (j, _) = self.reference_phase();
+        let k = (j + 1).min(self.episode.len() - 1);
+        let u = servo.gain * (self.episode.object_pos[k] - pose.translation.vector) - servo.damping * v;
+        for (i, axis) in self.root_slide_axes() {
+            let (lo, hi) = self.scene.robot.actuators[i].ctrlrange;
+            let bound = self.residual_bound(i) * 0.5 * (hi - lo);
+            ctrl[i] = (ctrl[i] + axis.dot(&u).clamp(-bound, bound)).clamp(lo, hi);
+        }
+    }
+
+    /// (actuator index, world direction of a unit displacement) of the Adroit root slides ARTx,
+    /// ARTy, ARTz, from the palm's motion in the forward kinematics (the slides come before any
+    /// hinge, so the directions are fixed: world -x, +z, +y).
+    fn root_slide_axes(&self) -> Vec<(usize, Vector3<f64>)> {
+        let robot = &self.scene.robot;
+        let palm = self.hand.tracked[0];
+        let q0 = vec![0.0; robot.dof()];
+        let p0 = robot.forward_kinematics(&q0)[palm].translation.vector;
+        ["ARTx", "ARTy", "ARTz"]
+            .iter()
+            .filter_map(|name| {
+                let j = robot.joint_index(name)?;
+                let i = robot.actuators.iter().position(|a| a.joint == j)?;
+                let mut q = q0.clone();
+                q[j] = 1.0;
+                Some((i, robot.forward_kinematics(&q)[palm].translation.vector - p0))
+            })
+            .collect()
+    }
+
     /// Residual bound of actuator `i` (fraction of its half range): arm (root and wrist joints,
     /// names `AR*`/`WR*`) or finger.
     fn residual_bound(&self, i: usize) -> f64 {
@@ -720,7 +800,10 @@ impl ImitationTask {
             ActionMode::Absolute => Vec::new(),
             _ => self.reference_ctrl(self.state.t),
         };
-        let ctrl = self.ctrl_for_action(action, &reference)?;
+        let mut ctrl = self.ctrl_for_action(action, &reference)?;
+        if let Some(servo) = self.config.object_servo {
+            self.apply_object_servo(servo, &mut ctrl);
+        }
         let velocity = self.ctrl_velocity_for(&ctrl, &reference);
         self.scene.set_ctrl_with_velocity(&ctrl, &velocity)?;
         self.scene.step();

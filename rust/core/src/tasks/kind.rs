@@ -45,6 +45,9 @@ pub struct TaskOptions {
     /// Adroit: re-solve the reference's root joints within their limits where the slides leave
     /// their range (`TaskConfig::fit_root_in_range`; None = false, upstream).
     pub fit_root_in_range: Option<bool>,
+    /// Adroit, residual actions: (gain, damping in s) of the object servo on the root slides'
+    /// targets (`TaskConfig::object_servo`; None = off, upstream).
+    pub object_servo: Option<(f64, f64)>,
 }
 
 /// Largest `approach_slowdown` accepted.

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# A state policy from scratch with the object servo (docs/results.md, "Session 26"): one phase of
+# the fast preset from the zero-residual start, whose replay already lifts the tomato soup can and
+# the large clamp and, with the servo, ends them within 3 cm of the goal.
+#
+#   bash examples/servo_from_scratch.sh SEQUENCE OUT [CPU] [OPEN] [STEPS]
+#
+# Env: fit_root_in_range, approach_slowdown 3, approach_open OPEN (default 0.35; 0.2 for the
+#   clamp), object_servo (4, 0.36): the root slides track the held object's reference position.
+# Reward: the fast preset's (gate_hand_term off) with pregrasp_contact_terminates off (the slowed
+#   approach touches the object) and imitation_success_err 0.2 m (the served object trails the
+#   reference's last frames by 10-16 cm and reaches the goal only in the hold phase, which
+#   upstream's 5 cm check ends in train mode).
+# PPO: log-std -3.0 (at -2.0 the exploration noise loses the replay's grasp in half the
+#   episodes), rate 1e-4 decaying linearly, STEPS env steps (default 600000), eval, curriculum and
+#   checkpoints every 100000. OUT/best.zip is the best 10-episode evaluation.
+# CPU pins the run to one core with taskset (leave it out, or "-", to run unpinned).
+# Needs VIVIDEX_DATA or DATA_DIR (default ../shared/vividex-data).
+set -euo pipefail
+SEQ=$1; OUT=$2; CPU=${3:--}; OPEN=${4:-0.35}; STEPS=${5:-600000}
+DATA=${DATA_DIR:-${VIVIDEX_DATA:-../shared/vividex-data}}
+PIN=(); [ "$CPU" != "-" ] && PIN=(taskset -c "$CPU")
+mkdir -p "$OUT"
+T0=$(date +%s)
+"${PIN[@]}" vividex train-state --preset fast --trajectory "$SEQ" \
+  --preset-overrides '{"log_std_init": -3.0, "learning_rate": 1e-4, "lr_schedule": "linear"}' \
+  --env-kwargs "{\"fit_root_in_range\": true, \"approach_slowdown\": 3.0, \"approach_open\": $OPEN, \"object_servo\": [4.0, 0.36], \"reward\": {\"gate_hand_term\": false, \"pregrasp_contact_terminates\": false, \"imitation_success_err\": 0.2}}" \
+  --data-dir "$DATA" --steps "$STEPS" --out "$OUT" --eval-every 100000 --eval-episodes 10 \
+  --curriculum-every 100000 --checkpoint-every 100000 --no-progress > "$OUT.log" 2>&1
+echo "total $(( $(date +%s) - T0 )) s; policy $OUT/best.zip"
