@@ -354,6 +354,8 @@ pub struct ImitationTask {
     last_eval: Evaluation,
     /// What the last reset's [`fit_root_in_range`] changed (zero when the option is off).
     root_fit: RootFit,
+    /// (actuator, world direction) of the root slides the [`ObjectServo`] moves (empty when it is off).
+    servo_slides: Vec<(usize, Vector3<f64>)>,
 }
 
 /// Size of the state observation (spec section 3: 346 for relocate with the Adroit hand: 30
@@ -455,7 +457,11 @@ impl ImitationTask {
             state: EpisodeState::default(),
             last_eval: Evaluation::default(),
             root_fit: RootFit::default(),
+            servo_slides: Vec::new(),
         };
+        if task.config.object_servo.is_some() {
+            task.servo_slides = task.root_slide_axes();
+        }
         task.reset(Some(seed));
         Ok(task)
     }
@@ -737,7 +743,7 @@ impl ImitationTask {
         let (j, _) = self.reference_phase();
         let k = (j + 1).min(self.episode.len() - 1);
         let u = servo.gain * (self.episode.object_pos[k] - pose.translation.vector) - servo.damping * v;
-        for (i, axis) in self.root_slide_axes() {
+        for &(i, axis) in &self.servo_slides {
             let (lo, hi) = self.scene.robot.actuators[i].ctrlrange;
             let bound = self.residual_bound(i) * 0.5 * (hi - lo);
             ctrl[i] = (ctrl[i] + axis.dot(&u).clamp(-bound, bound)).clamp(lo, hi);
