@@ -98,7 +98,8 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
     builder rejects it for the Adroit hand), ``approach_slowdown`` (checked: a number in [1, 8]) and
     ``fit_root_in_range`` (checked: a bool; the Rust task rejects it for the Allegro hand) and
     ``object_servo`` (checked: None or a pair (gain, damping) of finite numbers >= 0; the Rust task
-    takes it only for the Adroit hand with residual actions); a 0 (a 1 for ``approach_slowdown``,
+    takes it only for the Adroit hand with residual actions, and only the relocate env and its
+    vector env have it as a keyword); a 0 (a 1 for ``approach_slowdown``,
     False for ``fit_root_in_range``, None for ``object_servo``) adds nothing."""
     if isinstance(tail_ease_steps, bool) or not isinstance(tail_ease_steps, (int, np.integer)) \
             or not 0 <= int(tail_ease_steps) <= 30:

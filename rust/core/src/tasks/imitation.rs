@@ -160,8 +160,7 @@ pub const APPROACH_OPEN_EXTRA_STEPS: usize = 3;
 /// when the reference stops (the can's vertical slide, seed 1 of a trained policy: 1 cm above
 /// its target, then 3 cm below it 12 steps later), so the object ends 5-10 cm from the goal; the
 /// servo turns the zero-residual replay into an object-position controller (docs/results.md,
-/// "Session 26"). `reference_actions()` does not
-/// include it (it depends on the state).
+/// "Session 26"). `reference_actions()` does not include it (it depends on the state).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ObjectServo {
     /// Metres of palm correction per metre of object error.
