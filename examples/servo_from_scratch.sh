@@ -13,18 +13,21 @@
 #   upstream's 5 cm check ends in train mode).
 # PPO: log-std -3.0 (at -2.0 the exploration noise loses the replay's grasp in half the
 #   episodes), rate 1e-4 decaying linearly, STEPS env steps (default 600000), eval, curriculum and
-#   checkpoints every 100000. OUT/best.zip is the best 10-episode evaluation.
+#   checkpoints every 100000. The first WARMUP env steps (default 100000, "Session 27") train
+#   only the value net: without it PPO's first updates, on a critic that knows nothing yet, take
+#   the replay's SR10 / SR3 of 0.98 / 0.87 (can) down to 0.84 / 0.82. OUT/best.zip is the best
+#   20-episode evaluation.
 # CPU pins the run to one core with taskset (leave it out, or "-", to run unpinned).
 # Needs VIVIDEX_DATA or DATA_DIR (default ../shared/vividex-data).
 set -euo pipefail
-SEQ=$1; OUT=$2; CPU=${3:--}; OPEN=${4:-0.35}; STEPS=${5:-600000}
+SEQ=$1; OUT=$2; CPU=${3:--}; OPEN=${4:-0.35}; STEPS=${5:-600000}; WARMUP=${WARMUP:-100000}
 DATA=${DATA_DIR:-${VIVIDEX_DATA:-../shared/vividex-data}}
 PIN=(); [ "$CPU" != "-" ] && PIN=(taskset -c "$CPU")
 mkdir -p "$OUT"
 T0=$(date +%s)
 "${PIN[@]}" vividex train-state --preset fast --trajectory "$SEQ" \
-  --preset-overrides '{"log_std_init": -3.0, "learning_rate": 1e-4, "lr_schedule": "linear"}' \
+  --preset-overrides "{\"log_std_init\": -3.0, \"learning_rate\": 1e-4, \"lr_schedule\": \"linear\", \"policy_warmup_steps\": $WARMUP}" \
   --env-kwargs "{\"fit_root_in_range\": true, \"approach_slowdown\": 3.0, \"approach_open\": $OPEN, \"object_servo\": [4.0, 0.36], \"reward\": {\"gate_hand_term\": false, \"pregrasp_contact_terminates\": false, \"imitation_success_err\": 0.2}}" \
-  --data-dir "$DATA" --steps "$STEPS" --out "$OUT" --eval-every 100000 --eval-episodes 10 \
+  --data-dir "$DATA" --steps "$STEPS" --out "$OUT" --eval-every 100000 --eval-episodes 20 \
   --curriculum-every 100000 --checkpoint-every 100000 --no-progress > "$OUT.log" 2>&1
 echo "total $(( $(date +%s) - T0 )) s; policy $OUT/best.zip"

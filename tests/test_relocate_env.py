@@ -675,3 +675,32 @@ def test_1e5_random_steps_stay_finite(data_dir):
             assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew)) and np.all(np.isfinite(fin))
             total += 8
     assert total >= 100_000
+
+
+@pytest.mark.parametrize("obj, seeds", [("005_tomato_soup_can", (0, 1, 2)), ("052_extra_large_clamp", (1, 2, 3))])
+def test_committed_policies_trained_from_scratch_lift_and_end_within_3cm(data_dir, obj, seeds):
+    """The committed tomato soup can and large clamp policies are from-scratch runs of
+    ``examples/servo_from_scratch.sh`` (no ``init_from``, 0.5 M steps: 19 and 30 min on one core;
+    docs/results.md, "Session 27"): in their own env kwargs (object servo on) each lifts its
+    object and ends it within 3 cm of the goal on three stage 2 test seeds (the clamp's seed 0
+    is one of the 10 % of seeds 0-99 that end more than 3 cm away)."""
+    from pathlib import Path
+
+    from stable_baselines3 import PPO
+
+    from vividex_envs.rl.evaluate import load_policy_metadata
+
+    policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1[obj]}.zip"
+    meta = load_policy_metadata(policy)
+    assert "init_from" not in meta and meta["num_timesteps"] <= 600_000
+    assert meta["env_kwargs"]["object_servo"] == [4.0, 0.36]
+    env = gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **meta["env_kwargs"])
+    model = PPO.load(policy, device="cpu")
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        while True:
+            obs, _, te, tr, info = env.step(np.clip(model.predict(obs, deterministic=True)[0], -1, 1))
+            if te or tr:
+                break
+        m = env.unwrapped.metrics()
+        assert m["max_lift"] > 0.08 and m["final_goal_distance"] < 0.03, (seed, m)

@@ -113,6 +113,33 @@ def test_precision_fine_tune_sets_log_std_and_preset_fields(tmp_path):
               progress=False, verbose=False)
 
 
+def test_policy_warmup_trains_only_the_value_net_first(tmp_path):
+    """policy_warmup_steps: the update after the first 64-step rollout leaves the action net (zero
+    at the start) and the log-std as they were while the value net moves; the next one moves the
+    policy. Without the warm-up the first update already moves it."""
+    import torch as th
+    from stable_baselines3 import PPO
+
+    def params(path):
+        pol = PPO.load(path, device="cpu").policy
+        return (th.cat([q.flatten() for q in pol.action_net.parameters()]).clone(), pol.log_std.detach().clone(),
+                th.cat([q.flatten() for q in pol.mlp_extractor.value_net.parameters()]).clone())
+
+    out = tmp_path / "warm"
+    train(tiny(policy_warmup_steps=64, learning_rate=1e-3, target_kl=None), total_steps=128, out_dir=out, seed=3,
+          data_dir=None, progress=False, verbose=False)
+    act64, std64, v64 = params(out / "checkpoints" / "ppo_64.zip")
+    act128, std128, v128 = params(out / "checkpoints" / "ppo_128.zip")
+    assert th.count_nonzero(act64) == 0 and th.allclose(std64, th.full_like(std64, -1.0))
+    assert th.count_nonzero(act128) > 0 and not th.equal(v64, v128)
+    cold = tmp_path / "cold"
+    train(tiny(learning_rate=1e-3, target_kl=None), total_steps=64, out_dir=cold, seed=3, data_dir=None,
+          progress=False, verbose=False)
+    assert th.count_nonzero(params(cold / "checkpoints" / "ppo_64.zip")[0]) > 0
+    with pytest.raises(ValueError, match="policy_warmup_steps"):
+        get_preset("fast", policy_warmup_steps=-1)
+
+
 def test_same_seed_same_statistics(tmp_path):
     from stable_baselines3 import PPO
 

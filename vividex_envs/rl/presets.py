@@ -92,6 +92,10 @@ class Preset:
     #: (action-net weights and bias zero: mean action 0 everywhere; for residual actions this
     #: replays the reference).
     action_init: str = "qpos0"
+    #: Ours (docs/results.md, "Session 27"): for the first policy_warmup_steps env steps only the
+    #: value net trains (the policy net and log-std are frozen), so that PPO's first policy updates
+    #: use advantages of a fitted critic rather than of a random one. 0 = off (upstream).
+    policy_warmup_steps: int = 0
 
     # --- curriculum (augmentation stage 0 -> 1 -> 2) ---
     #: Every curriculum_every env steps, curriculum_episodes stochastic episodes in train mode at the
@@ -152,6 +156,8 @@ class Preset:
                   "eval_every", "checkpoint_every"):
             if int(getattr(self, k)) <= 0:
                 raise ValueError(f"preset {self.name!r}: {k} must be positive, got {getattr(self, k)!r}")
+        if self.policy_warmup_steps < 0:
+            raise ValueError(f"preset {self.name!r}: policy_warmup_steps must be >= 0, got {self.policy_warmup_steps!r}")
         if self.eval_episodes < 0:
             raise ValueError(f"preset {self.name!r}: eval_episodes must be >= 0, got {self.eval_episodes!r}")
         if self.rollout_size % self.batch_size:

@@ -9,7 +9,7 @@
     curriculum.csv         one row per curriculum check: step, stage, pre-grasp success, new stage
     checkpoints/ppo_<N>.zip (+ .json)   every checkpoint_every env steps
     last.zip, last.json    the latest policy; last.json holds its env kwargs, curriculum stage and step
-    best.zip, best.json    the best evaluated policy (highest SR10, ties: lowest E_o)
+    best.zip, best.json    the best evaluated policy (highest SR10, ties: highest SR3, then lowest E_o)
     summary.json           timings, final stage, best evaluation
     learning_curve.png     from eval.csv (only if matplotlib is installed)
 
@@ -234,8 +234,9 @@ class _RunState:
 def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | None, eval_every: int,
                env_id: str = "ViViDex-Relocate-v0",
                eval_episodes: int, eval_seed: int, curriculum: dict[str, Any], checkpoint_every: int,
-               verbose: bool):
-    """The callbacks of a run, in the order they act on the same step: eval, curriculum, checkpoint."""
+               verbose: bool, policy_warmup_steps: int = 0):
+    """The callbacks of a run, in the order they act on the same step: eval, curriculum, checkpoint
+    (and, with ``policy_warmup_steps``, the value-only warm-up before them)."""
     import gymnasium as gym
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
@@ -352,10 +353,12 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
             self.logger.dump(step)
             state.last_eval_step = step
             state.evals += 1
-            # Relocate: SR10, then E_o. Pour / place inside: the task's own success fraction first.
+            # Relocate: SR10, then SR3 (the two target metrics), then E_o. Pour / place inside: the
+            # task's own success fraction first. SR3 is absent from eval rows of runs before it counted.
             def rank(r: dict) -> tuple:
                 succ = r.get("success", float("nan"))
-                return ((succ if succ == succ else 0.0) if task_has_success else 0.0, r["SR10"], -r["E_o"])
+                return ((succ if succ == succ else 0.0) if task_has_success else 0.0, r["SR10"], r.get("SR3", 0.0),
+                        -r["E_o"])
 
             improved = state.best is None or rank(row) > rank(state.best)
             if improved:
@@ -434,7 +437,35 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
             state.save_policy(self.model, state.out / "last.zip")
             say(f"[checkpoint] step {n:>9d}  checkpoints/ppo_{n}.zip, last.zip")
 
-    return CallbackList([RolloutMetricsCallback(), EvalCallback(), CurriculumCallback(), CheckpointCallback()])
+    class PolicyWarmupCallback(BaseCallback):
+        """Value-only updates while the run is within its first ``policy_warmup_steps`` env steps:
+        at each rollout's end (just before the update on it) the policy net, the action net and the
+        log-std stop or resume taking gradients (Adam skips parameters without one), so the critic
+        fits the start policy's returns before the actor moves."""
+
+        def _actor_parameters(self):
+            pol = self.model.policy
+            return [*pol.mlp_extractor.policy_net.parameters(), *pol.action_net.parameters(), pol.log_std]
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            frozen = self.model.num_timesteps <= policy_warmup_steps
+            was = getattr(self, "_frozen", False)
+            for p in self._actor_parameters():
+                p.requires_grad_(not frozen)
+            self.logger.record("train/policy_frozen", float(frozen))
+            if was and not frozen:
+                say(f"[warmup] step {self.model.num_timesteps:>9d}  value warm-up done: the policy trains from here")
+            self._frozen = frozen
+
+        def _on_training_end(self) -> None:
+            for p in self._actor_parameters():
+                p.requires_grad_(True)
+
+    warmup = [PolicyWarmupCallback()] if policy_warmup_steps > 0 else []
+    return CallbackList([RolloutMetricsCallback(), *warmup, EvalCallback(), CurriculumCallback(), CheckpointCallback()])
 
 
 def _first(*values):
@@ -765,7 +796,8 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
         state.best = json.loads(best_json.read_text()).get("eval")
     callbacks = _callbacks(state, env_id=env_id, env_kwargs=env_kw, data_dir=data_s, eval_every=eval_every,
                            eval_episodes=eval_episodes, eval_seed=eval_seed, curriculum=curriculum,
-                           checkpoint_every=checkpoint_every, verbose=verbose)
+                           checkpoint_every=checkpoint_every, verbose=verbose,
+                           policy_warmup_steps=p.policy_warmup_steps)
     remaining = total_steps - start
     if verbose:
         print(
