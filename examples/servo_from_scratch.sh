@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# A state policy from scratch with the object servo (docs/results.md, "Session 26"): one phase of
-# the fast preset from the zero-residual start, whose replay already lifts the tomato soup can and
-# the large clamp and, with the servo, ends them within 3 cm of the goal.
+# A state policy from scratch with the object servo (docs/results.md, "Session 26" and "Session 27"):
+# one phase of the fast preset from the zero-residual start, whose replay already lifts the tomato
+# soup can and the large clamp and, with the servo, ends them within 3 cm of the goal. The committed
+# can and clamp policies are this script's runs: 19 and 30 min on one core, SR10 / SR3 over 300
+# episodes 0.99 / 0.96 and 0.99 / 0.89.
 #
 #   bash examples/servo_from_scratch.sh SEQUENCE OUT [CPU] [OPEN] [STEPS]
 #
@@ -14,9 +16,10 @@
 # PPO: log-std -3.0 (at -2.0 the exploration noise loses the replay's grasp in half the
 #   episodes), rate 1e-4 decaying linearly, STEPS env steps (default 600000), eval, curriculum and
 #   checkpoints every 100000. The first WARMUP env steps (default 100000, "Session 27") train
-#   only the value net: without it PPO's first updates, on a critic that knows nothing yet, take
-#   the replay's SR10 / SR3 of 0.98 / 0.87 (can) down to 0.84 / 0.82. OUT/best.zip is the best
-#   20-episode evaluation.
+#   only the value net: without it PPO's first updates, on a critic that has fitted no return
+#   yet, take the can from the replay's SR10 0.98 down to 0.53-0.83 (seed 0) and to 0.60-0.85 after
+#   its first checkpoint (seed 1); with it every checkpoint of three runs keeps SR10 >= 0.86.
+#   OUT/best.zip is the best 20-episode evaluation (SR10, then SR3).
 # CPU pins the run to one core with taskset (leave it out, or "-", to run unpinned).
 # Needs VIVIDEX_DATA or DATA_DIR (default ../shared/vividex-data).
 set -euo pipefail
