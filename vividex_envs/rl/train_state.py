@@ -354,11 +354,10 @@ def _callbacks(state: _RunState, *, env_kwargs: dict[str, Any], data_dir: str | 
             state.last_eval_step = step
             state.evals += 1
             # Relocate: SR10, then SR3 (the two target metrics), then E_o. Pour / place inside: the
-            # task's own success fraction first. SR3 is absent from eval rows of runs before it counted.
+            # task's own success fraction first.
             def rank(r: dict) -> tuple:
                 succ = r.get("success", float("nan"))
-                return ((succ if succ == succ else 0.0) if task_has_success else 0.0, r["SR10"], r.get("SR3", 0.0),
-                        -r["E_o"])
+                return ((succ if succ == succ else 0.0) if task_has_success else 0.0, r["SR10"], r["SR3"], -r["E_o"])
 
             improved = state.best is None or rank(row) > rank(state.best)
             if improved:
