@@ -367,6 +367,43 @@ def test_object_servo_brings_the_replayed_can_to_the_goal_and_rejects_bad_values
         real_env(data_dir, "005_tomato_soup_can", object_servo=(4.0, 0.36))
 
 
+def test_grasp_palm_offset_makes_the_replayed_mug_lift_and_rejects_bad_values(data_dir):
+    """The served, slowed replay of the mug lifts it 2-3 cm: the fingers slide down its side as the
+    hand rises. With the palm pressed 12 cm further along +y, 6 cm higher and 3.75 cm along -x
+    over the manipulation phase (`grasp_palm_offset`, what `vividex grasp-search` finds), the
+    same zero-residual replay lifts it over 10 cm and ends it within 3 cm of the goal; through the
+    pre-grasp the root slides move as without it (docs/results.md, "Session 28")."""
+    kw = dict(mode="test", stage=2, action_mode="residual", residual_scale=0.3, grasp_squeeze=1.0,
+              hand_init="reference", sim={"timestep": 0.005, "substeps": 5}, tail_ease_steps=8,
+              fit_root_in_range=True, approach_slowdown=3.0, approach_open=0.35, object_servo=(4.0, 0.36),
+              reward={"gate_hand_term": False, "pregrasp_contact_terminates": False, "imitation_success_err": 0.2})
+
+    def replay(offset, seed):
+        env = real_env(data_dir, "025_mug", **kw, grasp_palm_offset=offset)
+        env.reset(seed=seed)
+        p = env.unwrapped.episode_reference()["pregrasp_steps"]
+        slides = []
+        while True:
+            _, _, te, tr, _ = env.step(np.zeros(30, np.float32))
+            slides.append(np.asarray(env.unwrapped._task.qpos())[:3])
+            if te or tr:
+                return env.unwrapped.metrics(), np.array(slides), p
+
+    for seed in (0, 1):
+        plain, slides_plain, p = replay(None, seed)
+        pressed, slides_pressed, _ = replay((-0.0375, 0.12, 0.06), seed)
+        assert plain["max_lift"] < 0.03 and plain["SR10"] == 0.0, (seed, plain)
+        assert pressed["max_lift"] > 0.1 and pressed["SR3"] == 1.0, (seed, pressed)
+        np.testing.assert_array_equal(slides_pressed[:p], slides_plain[:p])
+        # ARTz (world +y) is pushed towards the mug within the steps after the pre-grasp.
+        assert slides_pressed[p + 5, 2] - slides_plain[p + 5, 2] > 0.02
+    for bad in ((0.1, 0.0), (0.0, 0.5, 0.0), (0.0, float("inf"), 0.0), "up"):
+        with pytest.raises(ValueError, match="grasp_palm_offset"):
+            real_env(data_dir, "025_mug", action_mode="residual", grasp_palm_offset=bad)
+    with pytest.raises(ValueError, match="grasp_palm_offset needs hand 'adroit' with action_mode 'residual'"):
+        real_env(data_dir, "025_mug", grasp_palm_offset=(0.0, 0.1, 0.0))
+
+
 def test_imitation_success_err_lets_a_lagging_train_episode_reach_the_hold_phase(data_dir):
     """In train mode the served replay of the can ends the episode at the end of the reference:
     the can trails the reference's 2 cm steps to the goal by over 10 cm there, past upstream's 5 cm

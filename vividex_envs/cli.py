@@ -11,6 +11,9 @@ Subcommands::
     vividex evaluate POLICY|reference [--episodes 100] [--seed 0] [--data-dir D]
                         [--trajectory NAME] [--object O] [--preset P] [--env-kwargs JSON]
                         [--mode test|train] [--stage 0|1|2] [--stochastic] [--out FILE.md]
+    vividex grasp-search --trajectory NAME --out FILE.json [--preset fast] [--env-kwargs JSON]
+                        [--data-dir D] [--grid 5] [--seeds 6] [--refine 8] [--refine-seeds 30]
+                        [--squeeze S ...]
     vividex retarget LABELS --object O --out OUT.npz [--robot adroit] [--grasp-index K]
                         [--camera-to-world FILE] [--hand-scale S] [--alpha A] [--data-dir D]
     vividex render POLICY|reference --out FILE.mp4|FILE.gif [--seed 0] [--data-dir D]
@@ -159,6 +162,26 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stage", type=int, choices=(0, 1, 2), default=2)
     r.add_argument("--env-kwargs", type=_json_dict, default=None, help="extra env kwargs as JSON")
     _add_retarget_parser(sub)
+    q = sub.add_parser(
+        "grasp-search", help="find a palm offset under which the zero-residual replay lifts the object",
+        description="Replay the reference (zero residual actions) under a grid of grasp_palm_offset values (the "
+                    "palm moved along world x, y, z over the manipulation phase, within the policy's residual reach) "
+                    "and grasp_squeeze values; refine the best on more seeds. Writes FILE.json (its env_kwargs: "
+                    "the keyword arguments to add to train-state's --env-kwargs) and FILE.md.",
+    )
+    q.add_argument("--trajectory", default=None, help="sequence name or npz path (default: the object's first)")
+    q.add_argument("--object", default=None, help="YCB object id or short name")
+    q.add_argument("--preset", choices=sorted(PRESETS), default="fast", help="env kwargs of this preset (default fast)")
+    q.add_argument("--env-kwargs", type=_json_dict, default=None,
+                   help="env kwargs merged over the preset's (the training recipe's: approach, servo, reward)")
+    q.add_argument("--data-dir", default=None, help="data directory (default: $VIVIDEX_DATA, else built-in)")
+    q.add_argument("--grid", type=_positive_int, default=5, help="offsets per axis (odd; default 5)")
+    q.add_argument("--seeds", type=_positive_int, default=6, help="episodes per grid candidate")
+    q.add_argument("--refine", type=_positive_int, default=8, help="grid candidates re-run on more seeds")
+    q.add_argument("--refine-seeds", type=_positive_int, default=30, help="episodes per refined candidate")
+    q.add_argument("--squeeze", type=float, nargs="+", default=None, metavar="RAD",
+                   help="grasp_squeeze values to cross with the grid (default: the env kwargs' own)")
+    q.add_argument("--out", required=True, help="output FILE.json (and FILE.md)")
 
     from vividex_envs.lerobot.cli import add_commands
 
@@ -241,6 +264,23 @@ def _cmd_train(a: argparse.Namespace) -> int:
         preset_overrides=a.preset_overrides, log_std=a.log_std,
     )
     return 130 if summary.get("interrupted") else 0
+
+
+def _cmd_grasp_search(a: argparse.Namespace) -> int:
+    from vividex_envs.paths import resolve_data_dir
+    from vividex_envs.rl.grasp_search import grasp_search, markdown_table, write_result
+    from vividex_envs.rl.presets import get_preset
+
+    kwargs = {**get_preset(a.preset).env_kwargs(), **(a.env_kwargs or {})}
+    for key, value in (("trajectory", a.trajectory), ("object", a.object)):
+        if value is not None:
+            kwargs[key] = value
+    res = grasp_search(kwargs, resolve_data_dir(a.data_dir), grid=a.grid, seeds=a.seeds, refine=a.refine,
+                       refine_seeds=a.refine_seeds, squeezes=a.squeeze)
+    path = write_result(res, a.out)
+    print(markdown_table(res["refine"]))
+    print(f"env kwargs to add: {json.dumps(res['env_kwargs'])} ({res['wall_s']:.0f} s; wrote {path})")
+    return 0
 
 
 def _stored_or_default(out: str) -> str:
@@ -328,6 +368,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             code = 0
         elif a.command == "retarget":
             code = _cmd_retarget(a)
+        elif a.command == "grasp-search":
+            code = _cmd_grasp_search(a)
         elif a.command == "render":
             code = _cmd_render(a)
         elif hasattr(a, "lerobot_func"):

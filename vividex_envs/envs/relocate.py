@@ -91,7 +91,8 @@ def observation_slices(hand: str = "adroit") -> dict[str, slice]:
 def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_steps: Any = 0,
                              approach_open: Any = 0.0, pregrasp_window: Any = 0,
                              arm_ik_max_step: Any = 0.0, approach_slowdown: Any = 1.0,
-                             fit_root_in_range: Any = False, object_servo: Any = None) -> dict[str, Any] | None:
+                             fit_root_in_range: Any = False, object_servo: Any = None,
+                             grasp_palm_offset: Any = None) -> dict[str, Any] | None:
     """``task_options`` with the options every task takes added: ``tail_ease_steps`` (checked: an
     int in [0, 30]), ``approach_open`` (checked: a number in [0, 1]), ``pregrasp_window``
     (checked: an int in [0, 80]), ``arm_ik_max_step`` (checked: a number >= 0, rad; the Rust
@@ -99,8 +100,10 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
     ``fit_root_in_range`` (checked: a bool; the Rust task rejects it for the Allegro hand) and
     ``object_servo`` (checked: None or a pair (gain, damping) of finite numbers >= 0; the Rust task
     takes it only for the Adroit hand with residual actions, and only the relocate env and its
-    vector env have it as a keyword); a 0 (a 1 for ``approach_slowdown``,
-    False for ``fit_root_in_range``, None for ``object_servo``) adds nothing."""
+    vector env have it as a keyword) and ``grasp_palm_offset`` (checked: None or three finite
+    numbers in [-0.4, 0.4] m; the same restrictions as ``object_servo``); a 0 (a 1 for
+    ``approach_slowdown``, False for ``fit_root_in_range``, None for ``object_servo`` and
+    ``grasp_palm_offset``) adds nothing."""
     if isinstance(tail_ease_steps, bool) or not isinstance(tail_ease_steps, (int, np.integer)) \
             or not 0 <= int(tail_ease_steps) <= 30:
         raise ValueError(f"tail_ease_steps must be an int in [0, 30], got {tail_ease_steps!r}")
@@ -124,9 +127,18 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
                 isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))
                 or not np.isfinite(float(v)) or float(v) < 0.0 for v in pair):
             raise ValueError(f"object_servo must be None or a pair (gain, damping in s) of finite numbers >= 0, got {object_servo!r}")
+    if grasp_palm_offset is not None:
+        xyz = list(grasp_palm_offset) if isinstance(grasp_palm_offset, (list, tuple, np.ndarray)) else None
+        if xyz is None or len(xyz) != 3 or any(
+                isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))
+                or not np.isfinite(float(v)) or abs(float(v)) > 0.4 for v in xyz):
+            raise ValueError(f"grasp_palm_offset must be None or three finite numbers in [-0.4, 0.4] (m, world x, y, z), "
+                             f"got {grasp_palm_offset!r}")
     extra = {}
     if object_servo is not None:
         extra["object_servo"] = (float(object_servo[0]), float(object_servo[1]))
+    if grasp_palm_offset is not None:
+        extra["grasp_palm_offset"] = [float(v) for v in grasp_palm_offset]
     if int(tail_ease_steps) != 0:
         extra["tail_ease_steps"] = int(tail_ease_steps)
     if float(approach_open) != 0.0:
@@ -336,6 +348,7 @@ class RelocateEnv(gym.Env):
     | `approach_slowdown` | 1.0 | factor k in [1, 8] by which the pre-grasp window is slowed: its n frames (joint targets and hand points) are resampled by linear interpolation to round((n - 1) k) + 1 steps, the grasp frame kept (1 = the human's pace). Ours: the Allegro mug `-143304` reference moves the palm 5-6 cm per 50 ms step in its approach, faster than the arm follows, and the lagging hand knocks the mug (docs/allegro.md, "Session 14") |
     | `fit_root_in_range` | False | Adroit: re-solve the six root joints (slides and hinges, within their limits) of every reference frame whose root slides leave their range, so that the palm and fingertips stay where the unclipped frame puts them; the fingers and the reference hand points are kept. False = upstream (the servos clip the slides). Ours: far goals take the moved reference 10-20 cm past the slides' range, where the committed policies reach SR3 0.02 (docs/results.md, "Session 22"). `episode_reference()` reports `root_fit_frames` and `root_fit_error` |
     | `object_servo` | None | (gain, damping in s): with `action_mode="residual"`, from the end of the pre-grasp on, while the object's centre of mass is 1 cm or more above its start, the root slides' targets move the palm by gain x (reference object position one step ahead - object position) - damping x object velocity (each slide's share within its residual bound). None = upstream. Ours: the slide servos swing and sag with a held object once the reference stops, which leaves it 5-10 cm from the goal; (4, 0.36) makes the zero-residual replay of the can and the clamp end within 3 cm (docs/results.md, "Session 26"). Not part of `reference_actions()` |
+    | `grasp_palm_offset` | None | (dx, dy, dz) in m, world frame: with `action_mode="residual"`, from the end of the pre-grasp on, the root slides' reference targets (the base of the residual actions and of `reference_actions()`) move the palm by this much; the rewards still compare with the reference itself. None = upstream. Ours: the human's grasp, replayed, slides off the mug, and pressing the palm further along +y and higher holds it; `vividex grasp-search` finds one per sequence from zero-residual replays (docs/results.md, "Session 28") |
     | `tail_ease_steps` | 0 | frames over which the reference tail slows to rest at the goal (0 = upstream: 2 cm per step up to the goal, then a dead stop, which the kp 175 root servos overshoot by 5-8 cm; docs/results.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
     | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, `contact_frequency`, `contact_damping_ratio`, `allowed_linear_error`, `coulomb_friction`, `pgs_iterations`, `drive_velocity_targets`, `servo_force_limits` (the Allegro drives' force limits, arm 500 / fingers 10 Nm; off by default, needs about 20 `solver_iterations`, docs/allegro.md), `arm_collisions` (UR5 arm hulls: `"objects"` (default: they collide with the object, not the table), `"all"` (the table too), `"off"`; docs/allegro.md "Arm colliders") |
@@ -494,6 +507,7 @@ class RelocateEnv(gym.Env):
         approach_slowdown: float = 1.0,
         fit_root_in_range: bool = False,
         object_servo: tuple[float, float] | None = None,
+        grasp_palm_offset: tuple[float, float, float] | None = None,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -507,7 +521,7 @@ class RelocateEnv(gym.Env):
                                                                         tail_ease_steps, approach_open,
                                                                         pregrasp_window, arm_ik_max_step,
                                                                         approach_slowdown, fit_root_in_range,
-                                                                        object_servo),
+                                                                        object_servo, grasp_palm_offset),
                                   hand=hand)
         self._vision = {"obs_mode": obs_mode, "point_cloud": point_cloud}
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0, **self._vision)
@@ -605,6 +619,7 @@ class RelocateEnv(gym.Env):
             approach_slowdown=(k.get("task_options") or {}).get("approach_slowdown", 1.0),
             fit_root_in_range=(k.get("task_options") or {}).get("fit_root_in_range", False),
             object_servo=(k.get("task_options") or {}).get("object_servo"),
+            grasp_palm_offset=(k.get("task_options") or {}).get("grasp_palm_offset"),
             render_mode=state.get("render_mode"),
             render_camera=state.get("render", {}).get("camera"),
             render_size=(state.get("render", {}).get("width", 480), state.get("render", {}).get("height", 480)),

@@ -140,6 +140,13 @@ pub struct TaskConfig {
     /// Adroit with residual actions: feedback of the object's position error onto the root
     /// slides' servo targets once the object is lifted ([`ObjectServo`]); `None` = off (upstream).
     pub object_servo: Option<ObjectServo>,
+    /// Adroit with residual actions: a constant world-frame displacement (m) of the palm added to
+    /// the root slides' reference targets from the end of the pre-grasp on (the base of the
+    /// residual actions, so `reference_actions()` includes it; rewards still compare with the
+    /// reference itself); `None` = off (upstream). Ours: the human's grasp, replayed, slides off
+    /// the mug; pressing the palm 6-12 cm further along world +y and 3 cm higher holds it
+    /// (docs/results.md, "Session 28"). Found per sequence by `vividex grasp-search`.
+    pub grasp_palm_offset: Option<Vector3<f64>>,
     /// Where the hand starts an episode.
     pub hand_init: HandInit,
     /// The robot: the Adroit hand ([MJ]) or the UR5 + Allegro ([SP]).
@@ -168,6 +175,9 @@ pub struct ObjectServo {
     /// Seconds: metres of correction per m/s of object velocity (subtracted; damps the swing).
     pub damping: f64,
 }
+
+/// Largest |component| (m) of `grasp_palm_offset` accepted (the widest root slide's half range).
+pub const MAX_GRASP_PALM_OFFSET: f64 = 0.4;
 
 /// Height (m) of the object's centre of mass above its start from which the object servo acts
 /// (ours: a held object; below it the servo would chase an object still on the table).
@@ -353,8 +363,9 @@ pub struct ImitationTask {
     last_eval: Evaluation,
     /// What the last reset's [`fit_root_in_range`] changed (zero when the option is off).
     root_fit: RootFit,
-    /// (actuator, world direction) of the root slides the [`ObjectServo`] moves (empty when it is off).
-    servo_slides: Vec<(usize, Vector3<f64>)>,
+    /// (actuator, world direction) of the root slides the [`ObjectServo`] and the
+    /// `grasp_palm_offset` move (empty when both are off).
+    root_slides: Vec<(usize, Vector3<f64>)>,
 }
 
 /// Size of the state observation (spec section 3: 346 for relocate with the Adroit hand: 30
@@ -437,6 +448,14 @@ impl ImitationTask {
                 }
             }
         }
+        if let Some(offset) = config.grasp_palm_offset {
+            if config.hand != Hand::Adroit || !matches!(config.action_mode, ActionMode::Residual { .. }) {
+                return Err(VividexError::Value("grasp_palm_offset needs hand 'adroit' with action_mode 'residual' (it moves the root slides' reference targets)".into()));
+            }
+            if let Some(v) = offset.iter().find(|v| !(v.is_finite() && v.abs() <= MAX_GRASP_PALM_OFFSET)) {
+                return Err(VividexError::Value(format!("grasp_palm_offset components must be finite and lie in [-{MAX_GRASP_PALM_OFFSET}, {MAX_GRASP_PALM_OFFSET}] m, got {v}")));
+            }
+        }
         if config.hand == Hand::Adroit && config.reward.variant == RewardVariant::Sapien {
             return Err(VividexError::Value("reward variant 'sapien' needs hand 'allegro' (its penalties track an arm)".into()));
         }
@@ -456,10 +475,10 @@ impl ImitationTask {
             state: EpisodeState::default(),
             last_eval: Evaluation::default(),
             root_fit: RootFit::default(),
-            servo_slides: Vec::new(),
+            root_slides: Vec::new(),
         };
-        if task.config.object_servo.is_some() {
-            task.servo_slides = task.root_slide_axes();
+        if task.config.object_servo.is_some() || task.config.grasp_palm_offset.is_some() {
+            task.root_slides = task.root_slide_axes();
         }
         task.reset(Some(seed));
         Ok(task)
@@ -546,8 +565,9 @@ impl ImitationTask {
 
     /// Servo targets that replay the reference at episode step `t` (before the step).
     pub fn reference_ctrl(&self, t: usize) -> Vec<f64> {
+        let p = self.episode.pregrasp_steps();
         let q = self.reference_qpos(t);
-        if self.config.approach_open != 0.0 && t < self.episode.pregrasp_steps() + APPROACH_OPEN_EXTRA_STEPS {
+        let mut ctrl = if self.config.approach_open != 0.0 && t < p + APPROACH_OPEN_EXTRA_STEPS {
             let b = self.config.approach_open;
             // The finger joints: after the wrist (Adroit) or the arm (Allegro).
             let first = match self.config.hand {
@@ -560,9 +580,8 @@ impl ImitationTask {
                 let open = 0.0f64.clamp(limits[i].0, limits[i].1);
                 *qi = (1.0 - b) * *qi + b * open;
             }
-            return self.scene.ctrl_for_qpos(&q);
-        }
-        if self.config.grasp_squeeze != 0.0 && t + 1 >= self.episode.pregrasp_steps() {
+            self.scene.ctrl_for_qpos(&q)
+        } else if self.config.grasp_squeeze != 0.0 && t + 1 >= p {
             let mut q = q.clone();
             let joints: &[(&str, f64)] = match self.config.hand {
                 Hand::Adroit => &SQUEEZE_JOINTS,
@@ -573,9 +592,17 @@ impl ImitationTask {
                     q[i] += sign * self.config.grasp_squeeze;
                 }
             }
-            return self.scene.ctrl_for_qpos(&q);
+            self.scene.ctrl_for_qpos(&q)
+        } else {
+            self.scene.ctrl_for_qpos(q)
+        };
+        if let (Some(offset), true) = (self.config.grasp_palm_offset, t >= p) {
+            for &(i, axis) in &self.root_slides {
+                let (lo, hi) = self.scene.robot.actuators[i].ctrlrange;
+                ctrl[i] = (ctrl[i] + axis.dot(&offset)).clamp(lo, hi);
+            }
         }
-        self.scene.ctrl_for_qpos(q)
+        ctrl
     }
 
     fn reference_qpos(&self, t: usize) -> &Vec<f64> {
@@ -742,7 +769,7 @@ impl ImitationTask {
         let (j, _) = self.reference_phase();
         let k = (j + 1).min(self.episode.len() - 1);
         let u = servo.gain * (self.episode.object_pos[k] - pose.translation.vector) - servo.damping * v;
-        for &(i, axis) in &self.servo_slides {
+        for &(i, axis) in &self.root_slides {
             let (lo, hi) = self.scene.robot.actuators[i].ctrlrange;
             let bound = self.residual_bound(i) * 0.5 * (hi - lo);
             ctrl[i] = (ctrl[i] + axis.dot(&u).clamp(-bound, bound)).clamp(lo, hi);

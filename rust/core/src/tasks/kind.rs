@@ -48,6 +48,9 @@ pub struct TaskOptions {
     /// Adroit, residual actions: (gain, damping in s) of the object servo on the root slides'
     /// targets (`TaskConfig::object_servo`; None = off, upstream).
     pub object_servo: Option<(f64, f64)>,
+    /// Adroit, residual actions: world-frame palm displacement (m) added to the root slides'
+    /// reference targets after the pre-grasp (`TaskConfig::grasp_palm_offset`; None = off, upstream).
+    pub grasp_palm_offset: Option<[f64; 3]>,
 }
 
 /// Largest `approach_slowdown` accepted.

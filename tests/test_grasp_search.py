@@ -1,0 +1,48 @@
+"""The grasp search (``vividex grasp-search``): on the real mug it finds a palm offset under
+which the zero-residual replay lifts the mug, where the replay without one does not; bad
+arguments are refused by name."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from vividex_envs.cli import main
+from vividex_envs.rl.grasp_search import SEARCH_SEED, grasp_search, slide_bounds
+from vividex_envs.rl.presets import get_preset
+
+MUG = "ycb-025_mug-20200709-subject-01-20200709_150949"
+#: The recipe of examples/servo_from_scratch.sh (slowed, open-handed approach, object servo).
+RECIPE = {"fit_root_in_range": True, "approach_slowdown": 3.0, "approach_open": 0.35, "object_servo": [4.0, 0.36],
+          "reward": {"gate_hand_term": False, "pregrasp_contact_terminates": False, "imitation_success_err": 0.2}}
+
+
+def test_grasp_search_finds_a_palm_offset_that_lifts_the_replayed_mug(data_dir, tmp_path):
+    out = tmp_path / "grasp.json"
+    code = main(["grasp-search", "--trajectory", MUG, "--env-kwargs", json.dumps(RECIPE), "--data-dir", str(data_dir),
+                 "--grid", "3", "--seeds", "2", "--refine", "2", "--refine-seeds", "4", "--squeeze", "1.5",
+                 "--out", str(out)])
+    assert code == 0
+    res = json.loads(out.read_text())
+    assert out.with_suffix(".md").read_text().startswith("| palm offset")
+    assert len(res["grid"]) == 27 and len(res["refine"]) == 3 and res["search_seed"] == SEARCH_SEED
+    plain = next(r for r in res["refine"] if r["grasp_palm_offset"] is None)
+    best = res["best"]
+    # The mug's replayed grasp slides off its side; pressing the palm along +y holds it.
+    assert plain["max_lift"] < 0.04 and plain["SR10"] == 0.0
+    assert best["grasp_palm_offset"] is not None and best["max_lift"] > 0.08 and best["SR10"] >= 0.5
+    assert res["env_kwargs"] == {"grasp_squeeze": 1.5, "grasp_palm_offset": best["grasp_palm_offset"]}
+    # Every grid offset is a multiple of the residual reach (fast preset: 7.5, 12, 6 cm).
+    assert res["bounds"] == pytest.approx([0.075, 0.12, 0.06])
+    assert all(abs(v) <= b + 1e-9 for r in res["grid"] for v, b in zip(r["grasp_palm_offset"], res["bounds"]))
+
+
+def test_grasp_search_rejects_bad_arguments(data_dir):
+    kw = {**get_preset("fast").env_kwargs(), "trajectory": MUG}
+    for bad, match in (({"grid": 4}, "grid must be an odd int >= 3"), ({"seeds": 0}, "seeds must be an int >= 1"),
+                       ({"squeezes": [3.0]}, "squeezes must be"), ({"refine_seeds": 1.5}, "refine_seeds")):
+        with pytest.raises(ValueError, match=match):
+            grasp_search(kw, data_dir, **bad)
+    with pytest.raises(ValueError, match="needs hand 'adroit' with action_mode 'residual'.*action_mode='absolute'"):
+        slide_bounds({**kw, "action_mode": "absolute"}, data_dir)
