@@ -23,25 +23,27 @@
 # GRASP=1 (default 0) first runs `vividex grasp-search` in the same env kwargs (docs/results.md,
 #   "Session 28"): a palm offset over the manipulation phase (and a grasp_squeeze) under which the
 #   zero-residual replay lifts the object (the mug: its replayed grasp slides off), written to
-#   OUT/grasp.json and added to the env kwargs; its time counts in the total.
+#   OUT/grasp.json and added to the env kwargs; its time counts in the total. SQUEEZE (default
+#   "1.0 1.5") lists the grasp_squeeze values it tries.
+# SEED (default 0) is train-state's --seed.
 # CPU pins the run to one core with taskset (leave it out, or "-", to run unpinned).
 # Needs VIVIDEX_DATA or DATA_DIR (default ../shared/vividex-data).
 set -euo pipefail
 SEQ=$1; OUT=$2; CPU=${3:--}; OPEN=${4:-0.35}; STEPS=${5:-600000}; WARMUP=${WARMUP:-100000}
 DATA=${DATA_DIR:-${VIVIDEX_DATA:-../shared/vividex-data}}
 PIN=(); [ "$CPU" != "-" ] && PIN=(taskset -c "$CPU")
-GRASP=${GRASP:-0}
+GRASP=${GRASP:-0}; SQUEEZE=${SQUEEZE:-1.0 1.5}; SEED=${SEED:-0}
 mkdir -p "$OUT"
 T0=$(date +%s)
 ENV="{\"fit_root_in_range\": true, \"approach_slowdown\": 3.0, \"approach_open\": $OPEN, \"object_servo\": [4.0, 0.36], \"reward\": {\"gate_hand_term\": false, \"pregrasp_contact_terminates\": false, \"imitation_success_err\": 0.2}}"
 if [ "$GRASP" = 1 ]; then
   "${PIN[@]}" vividex grasp-search --trajectory "$SEQ" --env-kwargs "$ENV" --data-dir "$DATA" \
-    --squeeze 1.0 1.5 --out "$OUT/grasp.json" > "$OUT.grasp.log" 2>&1
+    --squeeze $SQUEEZE --out "$OUT/grasp.json" > "$OUT.grasp.log" 2>&1
   ENV=$(python -c 'import json, sys; e = json.loads(sys.argv[1]); e.update(json.load(open(sys.argv[2]))["env_kwargs"]); print(json.dumps(e))' "$ENV" "$OUT/grasp.json")
 fi
 "${PIN[@]}" vividex train-state --preset fast --trajectory "$SEQ" \
   --preset-overrides "{\"log_std_init\": -3.0, \"learning_rate\": 1e-4, \"lr_schedule\": \"linear\", \"policy_warmup_steps\": $WARMUP}" \
-  --env-kwargs "$ENV" \
+  --env-kwargs "$ENV" --seed "$SEED" \
   --data-dir "$DATA" --steps "$STEPS" --out "$OUT" --eval-every 100000 --eval-episodes 20 \
   --curriculum-every 100000 --checkpoint-every 100000 --no-progress > "$OUT.log" 2>&1
 echo "total $(( $(date +%s) - T0 )) s; policy $OUT/best.zip"

@@ -46,3 +46,23 @@ def test_grasp_search_rejects_bad_arguments(data_dir):
             grasp_search(kw, data_dir, **bad)
     with pytest.raises(ValueError, match="needs hand 'adroit' with action_mode 'residual'.*action_mode='absolute'"):
         slide_bounds({**kw, "action_mode": "absolute"}, data_dir)
+
+
+def test_slide_axes_match_the_palms_motion_in_the_forward_kinematics(data_dir):
+    """The search's grid is laid out along SLIDE_AXES; the Rust task moves the slides along the
+    palm's motion in the forward kinematics. A unit step of each slide moves the palm 1 m along
+    its listed world axis (within 1 %)."""
+    import numpy as np
+
+    from vividex_envs import _vividex
+    from vividex_envs.rl.grasp_search import SLIDE_AXES
+
+    names = list(_vividex.robot_info("adroit", str(data_dir))["joint_names"])
+    q = np.zeros((1 + len(SLIDE_AXES), len(names)))
+    for k, (name, _, _) in enumerate(SLIDE_AXES):
+        q[k + 1, names.index(name)] = 1.0
+    palm = _vividex.robot_forward("adroit", q, ["palm"], str(data_dir))["palm"]
+    for k, (name, axis, sign) in enumerate(SLIDE_AXES):
+        expected = np.zeros(3)
+        expected[axis] = sign
+        np.testing.assert_allclose(palm[k + 1] - palm[0], expected, atol=0.01, err_msg=name)

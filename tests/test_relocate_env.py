@@ -714,13 +714,15 @@ def test_1e5_random_steps_stay_finite(data_dir):
     assert total >= 100_000
 
 
-@pytest.mark.parametrize("obj, seeds", [("005_tomato_soup_can", (0, 1, 2)), ("052_extra_large_clamp", (1, 2, 3))])
+@pytest.mark.parametrize("obj, seeds", [("005_tomato_soup_can", (0, 1, 2)), ("052_extra_large_clamp", (1, 2, 3)),
+                                        ("025_mug", (0, 1, 2))])
 def test_committed_policies_trained_from_scratch_lift_and_end_within_3cm(data_dir, obj, seeds):
-    """The committed tomato soup can and large clamp policies are from-scratch runs of
-    ``examples/servo_from_scratch.sh`` (no ``init_from``, 0.5 M steps: 19 and 30 min on one core;
-    docs/results.md, "Session 27"): in their own env kwargs (object servo on) each lifts its
-    object and ends it within 3 cm of the goal on three stage 2 test seeds (the clamp's seed 0
-    is one of the 10 % of seeds 0-99 that end more than 3 cm away)."""
+    """The committed tomato soup can, large clamp and mug policies are from-scratch runs of
+    ``examples/servo_from_scratch.sh`` (no ``init_from``; 0.5, 0.5 and 0.2 M steps: 19, 30 and
+    22 min on one core, the mug's with its grasp search, ``GRASP=1``; docs/results.md, "Session 27"
+    and "Session 28"): in their own env kwargs (object servo on) each lifts its object and ends it
+    within 3 cm of the goal on three stage 2 test seeds (the clamp's seed 0 is one of the 10 % of
+    seeds 0-99 that end more than 3 cm away)."""
     from pathlib import Path
 
     from stable_baselines3 import PPO
@@ -731,6 +733,8 @@ def test_committed_policies_trained_from_scratch_lift_and_end_within_3cm(data_di
     meta = load_policy_metadata(policy)
     assert "init_from" not in meta and meta["num_timesteps"] <= 600_000
     assert meta["env_kwargs"]["object_servo"] == [4.0, 0.36]
+    # The mug's replayed grasp slides off: its run added the grasp search's palm offset.
+    assert ("grasp_palm_offset" in meta["env_kwargs"]) == (obj == "025_mug")
     env = gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **meta["env_kwargs"])
     model = PPO.load(policy, device="cpu")
     for seed in seeds:
