@@ -14,16 +14,19 @@ and carries the object. It replays stage 2, test-mode episodes with zero actions
 | refine | those, plus no offset | ``refine_seeds`` (other seeds) | the best |
 
 Candidates rank by mean SR10 + SR3 (the issue's two targets; SR10 alone prefers offsets that carry
-the object but drop it lower in the hand, which PPO does not pull back), then the largest lift. The seeds start at
+the object but end it 3-10 cm from the goal: the mug with no vertical offset, SR10 0.97 and SR3
+0.03 over 30 episodes), then the largest lift. The seeds start at
 :data:`SEARCH_SEED`, away from the evaluation seeds (0-99, 1000-1099, 2000-2099), so an
 evaluation of the trained policy is not on the episodes the offset was picked on.
 
 Example::
 
     from vividex_envs.rl.grasp_search import grasp_search
-    res = grasp_search({"trajectory": "ycb-025_mug-20200709-subject-01-20200709_150949",
+    from vividex_envs.rl.presets import get_preset
+    res = grasp_search({**get_preset("fast").env_kwargs(), "fit_root_in_range": True,
+                        "trajectory": "ycb-025_mug-20200709-subject-01-20200709_150949",
                         "approach_slowdown": 3.0, "approach_open": 0.35, "object_servo": [4.0, 0.36]},
-                       data_dir="../shared/vividex-data")
+                       data_dir="../shared/vividex-data", squeezes=[1.0, 1.5])
     res["env_kwargs"]  # {"grasp_palm_offset": [dx, dy, dz], "grasp_squeeze": s}
 """
 

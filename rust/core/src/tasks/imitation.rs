@@ -144,8 +144,8 @@ pub struct TaskConfig {
     /// the root slides' reference targets from the end of the pre-grasp on (the base of the
     /// residual actions, so `reference_actions()` includes it; rewards still compare with the
     /// reference itself); `None` = off (upstream). Ours: the human's grasp, replayed, slides off
-    /// the mug; pressing the palm 6-12 cm further along world +y and 3 cm higher holds it
-    /// (docs/results.md, "Session 28"). Found per sequence by `vividex grasp-search`.
+    /// the mug; the palm 12 cm further along world +y (towards the mug), 6 cm higher and 3.75 cm
+    /// along -x holds it (docs/results.md, "Session 28"). Found per sequence by `vividex grasp-search`.
     pub grasp_palm_offset: Option<Vector3<f64>>,
     /// Where the hand starts an episode.
     pub hand_init: HandInit,
