@@ -367,6 +367,36 @@ def test_object_servo_brings_the_replayed_can_to_the_goal_and_rejects_bad_values
         real_env(data_dir, "005_tomato_soup_can", object_servo=(4.0, 0.36))
 
 
+def test_object_servo_integral_removes_the_held_sugar_box_sag_and_rejects_bad_values(data_dir):
+    """With the proportional servo the replayed sugar box (palm pressed in as `vividex grasp-search`
+    found) is carried but ends 1.4-1.8 cm below the goal: the slides give way under its weight.
+    The servo's integral term (`object_servo` third value, 4 / s) brings those lifted episodes to
+    within 0.5 cm of the goal's height; with it 0 the servo is the proportional one, bit for bit
+    (docs/results.md, "Session 30")."""
+    kw = dict(mode="test", stage=2, action_mode="residual", residual_scale=0.3, grasp_squeeze=1.5,
+              hand_init="reference", sim={"timestep": 0.005, "substeps": 5}, tail_ease_steps=8,
+              fit_root_in_range=True, approach_slowdown=3.0, approach_open=0.35, grasp_palm_offset=(0.0, 0.12, 0.06),
+              reward={"gate_hand_term": False, "pregrasp_contact_terminates": False, "imitation_success_err": 0.2})
+
+    def replay(servo, seed):
+        env = real_env(data_dir, "004_sugar_box", **kw, object_servo=servo)
+        env.reset(seed=seed)
+        while True:
+            _, _, te, tr, info = env.step(np.zeros(30, np.float32))
+            if te or tr:
+                goal = np.asarray(env.unwrapped.episode_reference()["goal"])
+                return np.asarray(info["object_pos"]) - goal, env.unwrapped.metrics()
+
+    for seed in (500004, 500009):
+        (dz_p, m_p), (dz_0, _), (dz_i, m_i) = [replay(s, seed) for s in ((4.0, 0.36), (4.0, 0.36, 0.0), (4.0, 0.36, 4.0))]
+        np.testing.assert_array_equal(dz_0, dz_p)
+        assert m_p["max_lift"] > 0.08 and m_i["max_lift"] > 0.08, (seed, m_p, m_i)
+        assert dz_p[2] < -0.012 and abs(dz_i[2]) < 0.005, (seed, dz_p, dz_i)
+    for bad in ((4.0, 0.36, -1.0), (4.0, 0.36, float("inf")), (4.0, 0.36, 1.0, 1.0)):
+        with pytest.raises(ValueError, match="object_servo"):
+            real_env(data_dir, "004_sugar_box", action_mode="residual", object_servo=bad)
+
+
 def test_grasp_palm_offset_makes_the_replayed_mug_lift_and_rejects_bad_values(data_dir):
     """The served, slowed replay of the mug lifts it 2-3 cm: the fingers slide down its side as the
     hand rises. With the palm pressed 12 cm further along +y, 6 cm higher and 3.75 cm along -x

@@ -98,7 +98,8 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
     (checked: an int in [0, 80]), ``arm_ik_max_step`` (checked: a number >= 0, rad; the Rust
     builder rejects it for the Adroit hand), ``approach_slowdown`` (checked: a number in [1, 8]) and
     ``fit_root_in_range`` (checked: a bool; the Rust task rejects it for the Allegro hand) and
-    ``object_servo`` (checked: None or a pair (gain, damping) of finite numbers >= 0; the Rust task
+    ``object_servo`` (checked: None or (gain, damping) or (gain, damping, integral) of finite numbers
+    >= 0, the integral gain 0 when left out; the Rust task
     takes it only for the Adroit hand with residual actions, and only the relocate env and its
     vector env have it as a keyword) and ``grasp_palm_offset`` (checked: None or three finite
     numbers in [-0.4, 0.4] m; the same restrictions as ``object_servo``); a 0 (a 1 for
@@ -123,10 +124,11 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
         raise ValueError(f"fit_root_in_range must be a bool, got {fit_root_in_range!r}")
     if object_servo is not None:
         pair = list(object_servo) if isinstance(object_servo, (list, tuple, np.ndarray)) else None
-        if pair is None or len(pair) != 2 or any(
+        if pair is None or len(pair) not in (2, 3) or any(
                 isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))
                 or not np.isfinite(float(v)) or float(v) < 0.0 for v in pair):
-            raise ValueError(f"object_servo must be None or a pair (gain, damping in s) of finite numbers >= 0, got {object_servo!r}")
+            raise ValueError("object_servo must be None or (gain, damping in s[, integral gain in 1/s]) of finite numbers "
+                             f">= 0, got {object_servo!r}")
     if grasp_palm_offset is not None:
         xyz = list(grasp_palm_offset) if isinstance(grasp_palm_offset, (list, tuple, np.ndarray)) else None
         if xyz is None or len(xyz) != 3 or any(
@@ -136,7 +138,8 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
                              f"got {grasp_palm_offset!r}")
     extra = {}
     if object_servo is not None:
-        extra["object_servo"] = (float(object_servo[0]), float(object_servo[1]))
+        servo = [float(v) for v in object_servo]
+        extra["object_servo"] = (servo[0], servo[1], servo[2] if len(servo) == 3 else 0.0)
     if grasp_palm_offset is not None:
         extra["grasp_palm_offset"] = [float(v) for v in grasp_palm_offset]
     if int(tail_ease_steps) != 0:
@@ -347,7 +350,7 @@ class RelocateEnv(gym.Env):
     | `arm_ik_max_step` | 0.0 | UR5 + Allegro: the largest change (rad) of an arm joint from one reference frame to the next in the per-reset IK of the palm poses (0 = unbounded: each frame solved exactly). Ours: near the wrist singularity (wrist 2 near pi) the exact IK swings wrist 1 and wrist 3 up to 2.5 rad in one frame for an 11-13 deg palm turn; pi x 0.05 = 0.157 (the arm's speed bound over one step) keeps the joints continuous and leaves a palm error there instead (docs/allegro.md, "Session 13") |
     | `approach_slowdown` | 1.0 | factor k in [1, 8] by which the pre-grasp window is slowed: its n frames (joint targets and hand points) are resampled by linear interpolation to round((n - 1) k) + 1 steps, the grasp frame kept (1 = the human's pace). Ours: the Allegro mug `-143304` reference moves the palm 5-6 cm per 50 ms step in its approach, faster than the arm follows, and the lagging hand knocks the mug (docs/allegro.md, "Session 14") |
     | `fit_root_in_range` | False | Adroit: re-solve the six root joints (slides and hinges, within their limits) of every reference frame whose root slides leave their range, so that the palm and fingertips stay where the unclipped frame puts them; the fingers and the reference hand points are kept. False = upstream (the servos clip the slides). Ours: far goals take the moved reference 10-20 cm past the slides' range, where the committed policies reach SR3 0.02 (docs/results.md, "Session 22"). `episode_reference()` reports `root_fit_frames` and `root_fit_error` |
-    | `object_servo` | None | (gain, damping in s): with `action_mode="residual"`, from the end of the pre-grasp on, while the object's centre of mass is 1 cm or more above its start, the root slides' targets move the palm by gain x (reference object position one step ahead - object position) - damping x object velocity (each slide's share within its residual bound). None = upstream. Ours: the slide servos swing and sag with a held object once the reference stops, which leaves it 5-10 cm from the goal; (4, 0.36) makes the zero-residual replay of the can and the clamp end within 3 cm (docs/results.md, "Session 26"). Not part of `reference_actions()` |
+    | `object_servo` | None | (gain, damping in s[, integral gain in 1/s]): with `action_mode="residual"`, from the end of the pre-grasp on, while the object's centre of mass is 1 cm or more above its start, the root slides' targets move the palm by gain x (reference object position one step ahead - object position) - damping x object velocity (each slide's share within its residual bound), plus integral gain x the error summed over the control steps since it began acting (the integral's share also held within the bound: no wind-up; 0 or left out = off). None = upstream. Ours: the slide servos swing and sag with a held object once the reference stops, which leaves it 5-10 cm from the goal; (4, 0.36) makes the zero-residual replay of the can and the clamp end within 3 cm (docs/results.md, "Session 26"); the proportional servo leaves a held object sagging (the sugar box's replay 1.4-1.8 cm below the goal), which the integral removes ("Session 30"). Not part of `reference_actions()` |
     | `grasp_palm_offset` | None | (dx, dy, dz) in m, world frame: with `action_mode="residual"`, from the end of the pre-grasp on, the root slides' reference targets (the base of the residual actions and of `reference_actions()`) move the palm by this much; the rewards still compare with the reference itself. None = upstream. Ours: the human's grasp, replayed, slides off the mug, and pressing the palm further along +y and higher holds it; `vividex grasp-search` finds one per sequence from zero-residual replays (docs/results.md, "Session 28") |
     | `tail_ease_steps` | 0 | frames over which the reference tail slows to rest at the goal (0 = upstream: 2 cm per step up to the goal, then a dead stop, which the kp 175 root servos overshoot by 5-8 cm; docs/results.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
@@ -506,7 +509,7 @@ class RelocateEnv(gym.Env):
         arm_ik_max_step: float = 0.0,
         approach_slowdown: float = 1.0,
         fit_root_in_range: bool = False,
-        object_servo: tuple[float, float] | None = None,
+        object_servo: tuple[float, ...] | None = None,
         grasp_palm_offset: tuple[float, float, float] | None = None,
     ) -> None:
         if render_mode not in (None, "rgb_array"):

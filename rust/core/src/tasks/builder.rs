@@ -164,7 +164,7 @@ fn task_config(spec: &EnvSpec, kind: TaskKind, mut params: TaskParams, hand: Han
         approach_open: spec.task_options.approach_open.unwrap_or(0.0),
         arm_ik_max_step: spec.task_options.arm_ik_max_step,
         fit_root_in_range: spec.task_options.fit_root_in_range.unwrap_or(false),
-        object_servo: spec.task_options.object_servo.map(|(gain, damping)| ObjectServo { gain, damping }),
+        object_servo: spec.task_options.object_servo.map(|(gain, damping, integral)| ObjectServo { gain, damping, integral }),
         grasp_palm_offset: spec.task_options.grasp_palm_offset.map(|[x, y, z]| rapier3d::na::Vector3::new(x, y, z)),
         hand_init: spec.hand_init,
         hand,

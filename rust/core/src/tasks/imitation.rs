@@ -159,9 +159,11 @@ pub const APPROACH_OPEN_EXTRA_STEPS: usize = 3;
 
 /// The object servo (ours; task option `object_servo`): from the end of the pre-grasp on, while
 /// the object's centre of mass is [`OBJECT_SERVO_LIFT`] or more above its start, the root slides'
-/// targets move the palm by `u = gain (p_ref - p) - damping v` (world frame, m), with `p` and `v`
-/// the object's position and velocity and `p_ref` the reference object position one step ahead
-/// (the observation's first future pose); each slide's share is bounded like a residual
+/// targets move the palm by `u = gain e - damping v + integral sum(e dt)` (world frame, m), with
+/// `e = p_ref - p`, `p` and `v` the object's position and velocity, `p_ref` the reference object
+/// position one step ahead (the observation's first future pose) and the sum over the control
+/// steps the servo has acted in this episode (each slide's integral share held within its bound:
+/// no wind-up); each slide's share is bounded like a residual
 /// (`residual_scale` of its half range) and added to the policy's target before the clip to the
 /// slide's range. The kp 175, damping 20 slide servos swing with the hand and a held object
 /// when the reference stops (the can's vertical slide, seed 1 of a trained policy: 1 cm above
@@ -174,6 +176,11 @@ pub struct ObjectServo {
     pub gain: f64,
     /// Seconds: metres of correction per m/s of object velocity (subtracted; damps the swing).
     pub damping: f64,
+    /// 1/s: metres of correction per metre-second of accumulated error (0 = off). The
+    /// proportional servo leaves a held object sagging below its reference by the share of its
+    /// weight the slides' springs give way to (the sugar box's zero-residual replay: 1.4-1.8 cm
+    /// below the goal with gain 4, docs/results.md "Session 30"); the integral removes it.
+    pub integral: f64,
 }
 
 /// Largest |component| (m) of `grasp_palm_offset` accepted (the widest root slide's half range).
@@ -297,6 +304,8 @@ struct EpisodeState {
     done: bool,
     /// Servo targets at reset (the arm modes' previous targets at step 0).
     initial_ctrl: Vec<f64>,
+    /// The object servo's accumulated error (m s, world frame; [`ObjectServo::integral`]).
+    servo_error_sum: Vector3<f64>,
 }
 
 /// Cached body indices of the robot's hand.
@@ -442,7 +451,7 @@ impl ImitationTask {
             if config.hand != Hand::Adroit || !matches!(config.action_mode, ActionMode::Residual { .. }) {
                 return Err(VividexError::Value("object_servo needs hand 'adroit' with action_mode 'residual' (it moves the root slides' targets)".into()));
             }
-            for (what, v) in [("gain", servo.gain), ("damping", servo.damping)] {
+            for (what, v) in [("gain", servo.gain), ("damping", servo.damping), ("integral", servo.integral)] {
                 if !(v.is_finite() && v >= 0.0) {
                     return Err(VividexError::Value(format!("object_servo {what} must be a finite number >= 0, got {v}")));
                 }
@@ -756,7 +765,7 @@ impl ImitationTask {
     /// Adds the [`ObjectServo`]'s palm correction to the root slides' targets `ctrl` (each share
     /// within the slide's residual bound, the sum clipped to its control range); nothing before
     /// the end of the pre-grasp or below the lift height.
-    fn apply_object_servo(&self, servo: ObjectServo, ctrl: &mut [f64]) {
+    fn apply_object_servo(&mut self, servo: ObjectServo, ctrl: &mut [f64]) {
         if self.state.t < self.episode.pregrasp_steps() {
             return;
         }
@@ -768,11 +777,26 @@ impl ImitationTask {
         }
         let (j, _) = self.reference_phase();
         let k = (j + 1).min(self.episode.len() - 1);
-        let u = servo.gain * (self.episode.object_pos[k] - pose.translation.vector) - servo.damping * v;
+        let e = self.episode.object_pos[k] - pose.translation.vector;
+        let u = servo.gain * e - servo.damping * v;
+        if servo.integral > 0.0 {
+            self.state.servo_error_sum += e * self.config.sim.control_dt();
+        }
         for &(i, axis) in &self.root_slides {
             let (lo, hi) = self.scene.robot.actuators[i].ctrlrange;
             let bound = self.residual_bound(i) * 0.5 * (hi - lo);
-            ctrl[i] = (ctrl[i] + axis.dot(&u).clamp(-bound, bound)).clamp(lo, hi);
+            let mut share = axis.dot(&u);
+            if servo.integral > 0.0 {
+                // Anti-wind-up: the integral's own share along this slide stays within the bound.
+                let n2 = axis.norm_squared();
+                let along = axis.dot(&self.state.servo_error_sum);
+                let held = (servo.integral * along).clamp(-bound, bound);
+                if n2 > 0.0 && held != servo.integral * along {
+                    self.state.servo_error_sum += axis * ((held / servo.integral - along) / n2);
+                }
+                share += held;
+            }
+            ctrl[i] = (ctrl[i] + share.clamp(-bound, bound)).clamp(lo, hi);
         }
     }
 

@@ -45,9 +45,9 @@ pub struct TaskOptions {
     /// Adroit: re-solve the reference's root joints within their limits where the slides leave
     /// their range (`TaskConfig::fit_root_in_range`; None = false, upstream).
     pub fit_root_in_range: Option<bool>,
-    /// Adroit, residual actions: (gain, damping in s) of the object servo on the root slides'
-    /// targets (`TaskConfig::object_servo`; None = off, upstream).
-    pub object_servo: Option<(f64, f64)>,
+    /// Adroit, residual actions: (gain, damping in s, integral gain in 1/s) of the object servo
+    /// on the root slides' targets (`TaskConfig::object_servo`; None = off, upstream).
+    pub object_servo: Option<(f64, f64, f64)>,
     /// Adroit, residual actions: world-frame palm displacement (m) added to the root slides'
     /// reference targets after the pre-grasp (`TaskConfig::grasp_palm_offset`; None = off, upstream).
     pub grasp_palm_offset: Option<[f64; 3]>,
