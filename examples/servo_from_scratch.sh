@@ -26,6 +26,8 @@
 #   OUT/grasp.json and added to the env kwargs; its time counts in the total. SQUEEZE (default
 #   "1.0 1.5") lists the grasp_squeeze values it tries.
 # SEED (default 0) is train-state's --seed.
+# AT_LIFT=1 (default 0) adds grasp_squeeze_at_lift: the squeeze starts at the reference's lift
+#   frame, not at the end of the pre-grasp (the mustard bottle's replay lifts only so, "Session 30").
 # SERVO (default "4.0, 0.36") is the object servo's (gain, damping[, integral]); "4.0, 0.36, 4.0"
 #   adds the integral term that removes a held object's sag ("Session 30").
 # CPU pins the run to one core with taskset (leave it out, or "-", to run unpinned).
@@ -34,10 +36,11 @@ set -euo pipefail
 SEQ=$1; OUT=$2; CPU=${3:--}; OPEN=${4:-0.35}; STEPS=${5:-600000}; WARMUP=${WARMUP:-100000}
 DATA=${DATA_DIR:-${VIVIDEX_DATA:-../shared/vividex-data}}
 PIN=(); [ "$CPU" != "-" ] && PIN=(taskset -c "$CPU")
-GRASP=${GRASP:-0}; SQUEEZE=${SQUEEZE:-1.0 1.5}; SEED=${SEED:-0}; SERVO=${SERVO:-4.0, 0.36}
+GRASP=${GRASP:-0}; SQUEEZE=${SQUEEZE:-1.0 1.5}; SEED=${SEED:-0}; SERVO=${SERVO:-4.0, 0.36}; AT_LIFT=${AT_LIFT:-0}
 mkdir -p "$OUT"
 T0=$(date +%s)
-ENV="{\"fit_root_in_range\": true, \"approach_slowdown\": 3.0, \"approach_open\": $OPEN, \"object_servo\": [$SERVO], \"reward\": {\"gate_hand_term\": false, \"pregrasp_contact_terminates\": false, \"imitation_success_err\": 0.2}}"
+LIFT=""; [ "$AT_LIFT" = 1 ] && LIFT="\"grasp_squeeze_at_lift\": true, "
+ENV="{$LIFT\"fit_root_in_range\": true, \"approach_slowdown\": 3.0, \"approach_open\": $OPEN, \"object_servo\": [$SERVO], \"reward\": {\"gate_hand_term\": false, \"pregrasp_contact_terminates\": false, \"imitation_success_err\": 0.2}}"
 if [ "$GRASP" = 1 ]; then
   "${PIN[@]}" vividex grasp-search --trajectory "$SEQ" --env-kwargs "$ENV" --data-dir "$DATA" \
     --squeeze $SQUEEZE --out "$OUT/grasp.json" > "$OUT.grasp.log" 2>&1

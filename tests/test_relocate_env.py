@@ -434,6 +434,48 @@ def test_grasp_palm_offset_makes_the_replayed_mug_lift_and_rejects_bad_values(da
         real_env(data_dir, "025_mug", grasp_palm_offset=(0.0, 0.1, 0.0))
 
 
+def test_grasp_squeeze_at_lift_makes_the_replayed_mustard_bottle_and_mug_lift(data_dir):
+    """Squeezed past the reference's fingers from the end of the pre-grasp (upstream's timing), the
+    served, slowed replay knocks the mustard bottle over and lets the mug slide out (largest lift
+    under 5 cm, SR10 0), the bottle even with the palm offset the grasp search picks for it. With the
+    squeeze from the reference's lift frame on (`grasp_squeeze_at_lift`) the same zero-residual
+    replays lift both; until that frame the finger targets are the unsqueezed reference's
+    (docs/results.md, "Session 30")."""
+    kw = dict(mode="test", stage=2, action_mode="residual", residual_scale=0.3,
+              hand_init="reference", sim={"timestep": 0.005, "substeps": 5}, tail_ease_steps=8,
+              fit_root_in_range=True, approach_slowdown=3.0, approach_open=0.35, object_servo=(4.0, 0.36),
+              reward={"gate_hand_term": False, "pregrasp_contact_terminates": False, "imitation_success_err": 0.2})
+    cases = {"006_mustard_bottle": (dict(grasp_squeeze=1.0, grasp_palm_offset=(0.0, 0.06, 0.03)), 0.05),
+             "025_mug": (dict(grasp_squeeze=1.5), 0.1)}
+
+    def replay(obj, at_lift, seed, **over):
+        env = real_env(data_dir, obj, **kw, **{**cases[obj][0], **over}, grasp_squeeze_at_lift=at_lift)
+        env.reset(seed=seed)
+        ref = env.unwrapped.episode_reference()
+        z = np.asarray(ref["object_pos"])[:, 2]
+        lift_step = ref["pregrasp_steps"] - 1 + int(np.argmax(z >= z[0] + 0.01))
+        qpos = []
+        while True:
+            _, _, te, tr, _ = env.step(np.zeros(30, np.float32))
+            qpos.append(np.asarray(env.unwrapped._task.qpos()))
+            if te or tr:
+                return env.unwrapped.metrics(), np.array(qpos), ref["pregrasp_steps"], lift_step
+
+    for obj, (_, lift) in cases.items():
+        for seed in (0, 1):
+            early, _, p, _ = replay(obj, False, seed)
+            late, q_late, _, k = replay(obj, True, seed)
+            _, q_none, _, _ = replay(obj, False, seed, grasp_squeeze=0.0)
+            assert k > p + 5, (obj, k, p)
+            assert early["max_lift"] < 0.05 and early["SR10"] == 0.0, (obj, seed, early)
+            assert late["max_lift"] > lift, (obj, seed, late)
+            # Step i's state follows the targets of step i: the same as unsqueezed before step k.
+            np.testing.assert_array_equal(q_late[:k], q_none[:k])
+            assert np.abs(q_late[k + 2] - q_none[k + 2]).max() > 0.01
+    with pytest.raises(ValueError, match="grasp_squeeze_at_lift must be a bool"):
+        real_env(data_dir, "025_mug", grasp_squeeze_at_lift=1)
+
+
 def test_imitation_success_err_lets_a_lagging_train_episode_reach_the_hold_phase(data_dir):
     """In train mode the served replay of the can ends the episode at the end of the reference:
     the can trails the reference's 2 cm steps to the goal by over 10 cm there, past upstream's 5 cm
@@ -745,14 +787,15 @@ def test_1e5_random_steps_stay_finite(data_dir):
 
 
 @pytest.mark.parametrize("obj, seeds", [("005_tomato_soup_can", (0, 1, 2)), ("052_extra_large_clamp", (1, 2, 3)),
-                                        ("025_mug", (0, 1, 2))])
+                                        ("025_mug", (0, 1, 2)), ("006_mustard_bottle", (0, 1, 3))])
 def test_committed_policies_trained_from_scratch_lift_and_end_within_3cm(data_dir, obj, seeds):
-    """The committed tomato soup can, large clamp and mug policies are from-scratch runs of
-    ``examples/servo_from_scratch.sh`` (no ``init_from``; 0.5, 0.5 and 0.2 M steps: 19, 30 and
-    22 min on one core, the mug's with its grasp search, ``GRASP=1``; docs/results.md, "Session 27"
-    and "Session 28"): in their own env kwargs (object servo on) each lifts its object and ends it
-    within 3 cm of the goal on three stage 2 test seeds (the clamp's seed 0 is one of the 10 % of
-    seeds 0-99 that end more than 3 cm away)."""
+    """The committed tomato soup can, large clamp, mug and mustard bottle policies are from-scratch
+    runs of ``examples/servo_from_scratch.sh`` (no ``init_from``; 0.5, 0.5, 0.2 and 0.9 M steps:
+    19, 30, 22 and 43 min on one core, the mug's and the bottle's with the grasp search,
+    ``GRASP=1``, the bottle's also with ``AT_LIFT=1``; docs/results.md, "Session 27", "Session 28"
+    and "Session 30"): in their own env kwargs (object servo on) each lifts its object over 8 cm
+    and ends it within 3 cm of the goal on three stage 2 test seeds (the clamp's seed 0 is one of
+    the 10 % of seeds 0-99 that end more than 3 cm away; the bottle's seed 2 lifts it 7.5 cm)."""
     from pathlib import Path
 
     from stable_baselines3 import PPO
@@ -761,10 +804,12 @@ def test_committed_policies_trained_from_scratch_lift_and_end_within_3cm(data_di
 
     policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1[obj]}.zip"
     meta = load_policy_metadata(policy)
-    assert "init_from" not in meta and meta["num_timesteps"] <= 600_000
+    assert "init_from" not in meta and meta["num_timesteps"] <= 1_000_000
     assert meta["env_kwargs"]["object_servo"] == [4.0, 0.36]
-    # The mug's replayed grasp slides off: its run added the grasp search's palm offset.
-    assert ("grasp_palm_offset" in meta["env_kwargs"]) == (obj == "025_mug")
+    # The mug's and the bottle's replayed grasps do not hold: their runs added the grasp search's
+    # palm offset, the bottle's also the squeeze from the reference's lift frame.
+    assert ("grasp_palm_offset" in meta["env_kwargs"]) == (obj in ("025_mug", "006_mustard_bottle"))
+    assert meta["env_kwargs"].get("grasp_squeeze_at_lift", False) == (obj == "006_mustard_bottle")
     env = gym.make(ENV_ID, data_dir=str(data_dir), mode="test", stage=2, **meta["env_kwargs"])
     model = PPO.load(policy, device="cpu")
     for seed in seeds:

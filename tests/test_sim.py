@@ -142,6 +142,20 @@ def test_learned_grasp_lifts_and_carries_the_protocol1_sugar_box(data_dir):
         assert info["goal_distance"] < 0.03, f"seed {seed}: {100 * info['goal_distance']:.1f} cm from the goal"
 
 
+def test_squeezing_before_the_grasp_frame_knocks_the_mustard_bottle_over(data_dir):
+    """The scripted grasp squeezes at the frame where the reference bottle starts to rise. Squeezed
+    from the pre-grasp frame instead (the env's default timing), the fingers close while the palm
+    is still on its way and the bottle is knocked over; from halfway on it still holds
+    (docs/results.md, "Session 30"; the env's ``grasp_squeeze_at_lift``)."""
+    path, sim = traj_path(data_dir, GRASP_SEQUENCES["006_mustard_bottle"]), {"timestep": 0.005, "substeps": 5}
+    early = scripted_grasp(path, str(data_dir), sim, squeeze_start=0.0)
+    half = scripted_grasp(path, str(data_dir), sim, squeeze_start=0.5)
+    assert early.held_lift < 0.0 and early.contacts == 0, early
+    assert half.lift > 0.095 and half.held_lift > 0.095 and half.slip < 0.01, half
+    with pytest.raises(ValueError, match="squeeze_start"):
+        scripted_grasp(path, str(data_dir), sim, squeeze_start=1.5)
+
+
 @pytest.mark.parametrize("obj", GRASP_OBJECTS)
 def test_grasp_also_holds_at_5ms_x5_substeps(data_dir, obj):
     """The faster setting used by the 'fast' training preset keeps the grasp."""

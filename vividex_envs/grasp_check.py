@@ -41,7 +41,7 @@ def _palm_frame(sim, p):
 
 def scripted_grasp(traj_path: str, data_dir: str, sim_options: dict | None = None,
                    squeeze: float = 1.0, lift: float = 0.10, hold_s: float = 2.0,
-                   carry: float = 0.10, slowdown: int = 3) -> GraspResult:
+                   carry: float = 0.10, slowdown: int = 3, squeeze_start: float = 1.0) -> GraspResult:
     """Scripted grasp on a real reference, all through the servos (no teleporting after the start).
 
     1. The hand is placed at the reference's pre-grasp frame (no contact yet), the object at its pose.
@@ -52,8 +52,16 @@ def scripted_grasp(traj_path: str, data_dir: str, sim_options: dict | None = Non
        (the root servo sags under the load, so the command is raised until the object gets there),
        holds ``hold_s`` seconds and carries ``carry`` m sideways along world x in 1 s.
 
+    ``squeeze_start`` in [0, 1] moves the start of the squeeze earlier: the frames from
+    ``p + squeeze_start (grasp - p)`` on are squeezed while the hand still follows the reference
+    (0: from the pre-grasp frame, the env's default timing; 1: at the grasp only, the default). The
+    mustard bottle ``..._143211`` holds from 0.5 on and is knocked over from 0 (docs/results.md,
+    "Session 30"; the env's ``grasp_squeeze_at_lift``).
+
     Slip is the largest displacement of the object COM in the palm frame from the end of the lift on.
     """
+    if not (isinstance(squeeze_start, (int, float)) and 0.0 <= float(squeeze_start) <= 1.0):
+        raise ValueError(f"squeeze_start must be a number in [0, 1], got {squeeze_start!r}")
     t = _vividex.load_trajectory(traj_path)
     sim = _vividex.Simulator(object=t["object_name"], data_dir=data_dir, sim=sim_options)
     q = np.asarray(t["robot_qpos"], dtype=np.float64)
@@ -66,16 +74,18 @@ def scripted_grasp(traj_path: str, data_dir: str, sim_options: dict | None = Non
     sim.step(2)
     z0 = sim.object_com()[2]
     pen = 0.0
+    names = sim.joint_names
+    sq = np.zeros(q.shape[1])
+    for joint, sign in SQUEEZE_JOINTS.items():
+        sq[names.index(joint)] = sign * squeeze
+    first_squeezed = p + int(float(squeeze_start) * (grasp - p)) if squeeze_start < 1.0 else grasp + 1
     for f in range(p + 1, grasp + 1):
         for k in range(slowdown):
             a = (k + 1) / slowdown
-            sim.set_ctrl(sim.ctrl_for_qpos((1 - a) * q[f - 1] + a * q[f]))
+            sim.set_ctrl(sim.ctrl_for_qpos((1 - a) * q[f - 1] + a * q[f] + (sq if f >= first_squeezed else 0.0)))
             sim.step(1)
             pen = max(pen, sim.max_penetration())
-    names = sim.joint_names
-    base = q[grasp].copy()
-    for joint, sign in SQUEEZE_JOINTS.items():
-        base[names.index(joint)] += sign * squeeze
+    base = q[grasp] + sq
     for _ in range(10):
         sim.set_ctrl(sim.ctrl_for_qpos(base))
         sim.step(1)

@@ -92,7 +92,7 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
                              approach_open: Any = 0.0, pregrasp_window: Any = 0,
                              arm_ik_max_step: Any = 0.0, approach_slowdown: Any = 1.0,
                              fit_root_in_range: Any = False, object_servo: Any = None,
-                             grasp_palm_offset: Any = None) -> dict[str, Any] | None:
+                             grasp_palm_offset: Any = None, grasp_squeeze_at_lift: Any = False) -> dict[str, Any] | None:
     """``task_options`` with the options every task takes added: ``tail_ease_steps`` (checked: an
     int in [0, 30]), ``approach_open`` (checked: a number in [0, 1]), ``pregrasp_window``
     (checked: an int in [0, 80]), ``arm_ik_max_step`` (checked: a number >= 0, rad; the Rust
@@ -102,9 +102,10 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
     >= 0, the integral gain 0 when left out; the Rust task
     takes it only for the Adroit hand with residual actions, and only the relocate env and its
     vector env have it as a keyword) and ``grasp_palm_offset`` (checked: None or three finite
-    numbers in [-0.4, 0.4] m; the same restrictions as ``object_servo``); a 0 (a 1 for
-    ``approach_slowdown``, False for ``fit_root_in_range``, None for ``object_servo`` and
-    ``grasp_palm_offset``) adds nothing."""
+    numbers in [-0.4, 0.4] m; the same restrictions as ``object_servo``) and
+    ``grasp_squeeze_at_lift`` (checked: a bool; only the relocate env and its vector env have it
+    as a keyword); a 0 (a 1 for ``approach_slowdown``, False for ``fit_root_in_range`` and
+    ``grasp_squeeze_at_lift``, None for ``object_servo`` and ``grasp_palm_offset``) adds nothing."""
     if isinstance(tail_ease_steps, bool) or not isinstance(tail_ease_steps, (int, np.integer)) \
             or not 0 <= int(tail_ease_steps) <= 30:
         raise ValueError(f"tail_ease_steps must be an int in [0, 30], got {tail_ease_steps!r}")
@@ -122,6 +123,8 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
         raise ValueError(f"approach_slowdown must be a number in [1, 8] (1: the human's pace), got {approach_slowdown!r}")
     if not isinstance(fit_root_in_range, (bool, np.bool_)):
         raise ValueError(f"fit_root_in_range must be a bool, got {fit_root_in_range!r}")
+    if not isinstance(grasp_squeeze_at_lift, (bool, np.bool_)):
+        raise ValueError(f"grasp_squeeze_at_lift must be a bool, got {grasp_squeeze_at_lift!r}")
     if object_servo is not None:
         pair = list(object_servo) if isinstance(object_servo, (list, tuple, np.ndarray)) else None
         if pair is None or len(pair) not in (2, 3) or any(
@@ -154,6 +157,8 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
         extra["approach_slowdown"] = float(approach_slowdown)
     if fit_root_in_range:
         extra["fit_root_in_range"] = True
+    if grasp_squeeze_at_lift:
+        extra["grasp_squeeze_at_lift"] = True
     return {**(task_options or {}), **extra} if extra else task_options
 
 
@@ -352,6 +357,7 @@ class RelocateEnv(gym.Env):
     | `fit_root_in_range` | False | Adroit: re-solve the six root joints (slides and hinges, within their limits) of every reference frame whose root slides leave their range, so that the palm and fingertips stay where the unclipped frame puts them; the fingers and the reference hand points are kept. False = upstream (the servos clip the slides). Ours: far goals take the moved reference 10-20 cm past the slides' range, where the committed policies reach SR3 0.02 (docs/results.md, "Session 22"). `episode_reference()` reports `root_fit_frames` and `root_fit_error` |
     | `object_servo` | None | (gain, damping in s[, integral gain in 1/s]): with `action_mode="residual"`, from the end of the pre-grasp on, while the object's centre of mass is 1 cm or more above its start, the root slides' targets move the palm by gain x (reference object position one step ahead - object position) - damping x object velocity (each slide's share within its residual bound), plus integral gain x the error summed over the control steps since it began acting (the integral's share also held within the bound: no wind-up; 0 or left out = off). None = upstream. Ours: the slide servos swing and sag with a held object once the reference stops, which leaves it 5-10 cm from the goal; (4, 0.36) makes the zero-residual replay of the can and the clamp end within 3 cm (docs/results.md, "Session 26"); the proportional servo leaves a held object sagging (the sugar box's replay 1.4-1.8 cm below the goal), which the integral removes ("Session 30"). Not part of `reference_actions()` |
     | `grasp_palm_offset` | None | (dx, dy, dz) in m, world frame: with `action_mode="residual"`, from the end of the pre-grasp on, the root slides' reference targets (the base of the residual actions and of `reference_actions()`) move the palm by this much; the rewards still compare with the reference itself. None = upstream. Ours: the human's grasp, replayed, slides off the mug, and pressing the palm further along +y and higher holds it; `vividex grasp-search` finds one per sequence from zero-residual replays (docs/results.md, "Session 28") |
+    | `grasp_squeeze_at_lift` | False | start `grasp_squeeze` at the reference's lift frame (the first manipulation frame whose reference object is 1 cm above the first one's, the grasp frame of `grasp_check.scripted_grasp`) instead of at the end of the pre-grasp. False = upstream's timing. Ours: squeezed from the end of the pre-grasp, the fingers close while the palm is still on its way and knock the mustard bottle over; the scripted grasp holds it with the squeeze from halfway to the lift frame on (docs/results.md, "Session 30") |
     | `tail_ease_steps` | 0 | frames over which the reference tail slows to rest at the goal (0 = upstream: 2 cm per step up to the goal, then a dead stop, which the kp 175 root servos overshoot by 5-8 cm; docs/results.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
     | `sim` | upstream | dict: `timestep` (0.0025), `substeps` (10), `solver_iterations`, `contact_frequency`, `contact_damping_ratio`, `allowed_linear_error`, `coulomb_friction`, `pgs_iterations`, `drive_velocity_targets`, `servo_force_limits` (the Allegro drives' force limits, arm 500 / fingers 10 Nm; off by default, needs about 20 `solver_iterations`, docs/allegro.md), `arm_collisions` (UR5 arm hulls: `"objects"` (default: they collide with the object, not the table), `"all"` (the table too), `"off"`; docs/allegro.md "Arm colliders") |
@@ -511,6 +517,7 @@ class RelocateEnv(gym.Env):
         fit_root_in_range: bool = False,
         object_servo: tuple[float, ...] | None = None,
         grasp_palm_offset: tuple[float, float, float] | None = None,
+        grasp_squeeze_at_lift: bool = False,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -524,7 +531,8 @@ class RelocateEnv(gym.Env):
                                                                         tail_ease_steps, approach_open,
                                                                         pregrasp_window, arm_ik_max_step,
                                                                         approach_slowdown, fit_root_in_range,
-                                                                        object_servo, grasp_palm_offset),
+                                                                        object_servo, grasp_palm_offset,
+                                                                        grasp_squeeze_at_lift),
                                   hand=hand)
         self._vision = {"obs_mode": obs_mode, "point_cloud": point_cloud}
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0, **self._vision)
@@ -623,6 +631,7 @@ class RelocateEnv(gym.Env):
             fit_root_in_range=(k.get("task_options") or {}).get("fit_root_in_range", False),
             object_servo=(k.get("task_options") or {}).get("object_servo"),
             grasp_palm_offset=(k.get("task_options") or {}).get("grasp_palm_offset"),
+            grasp_squeeze_at_lift=(k.get("task_options") or {}).get("grasp_squeeze_at_lift", False),
             render_mode=state.get("render_mode"),
             render_camera=state.get("render", {}).get("camera"),
             render_size=(state.get("render", {}).get("width", 480), state.get("render", {}).get("height", 480)),

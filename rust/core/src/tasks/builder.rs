@@ -165,6 +165,7 @@ fn task_config(spec: &EnvSpec, kind: TaskKind, mut params: TaskParams, hand: Han
         arm_ik_max_step: spec.task_options.arm_ik_max_step,
         fit_root_in_range: spec.task_options.fit_root_in_range.unwrap_or(false),
         object_servo: spec.task_options.object_servo.map(|(gain, damping, integral)| ObjectServo { gain, damping, integral }),
+        grasp_squeeze_at_lift: spec.task_options.grasp_squeeze_at_lift.unwrap_or(false),
         grasp_palm_offset: spec.task_options.grasp_palm_offset.map(|[x, y, z]| rapier3d::na::Vector3::new(x, y, z)),
         hand_init: spec.hand_init,
         hand,

@@ -117,6 +117,14 @@ pub struct TaskConfig {
     /// Extra flexion (rad) added to the reference's finger targets during manipulation
     /// ([`super::params::SQUEEZE_JOINTS`]); 0 = the reference as retargeted (upstream).
     pub grasp_squeeze: f64,
+    /// Start `grasp_squeeze` at the reference's lift frame (the first manipulation frame whose
+    /// reference object is [`SQUEEZE_LIFT_HEIGHT`] above the first one's; ours) instead of at the
+    /// end of the pre-grasp (false, the default). The human closes the hand as the object starts
+    /// to rise; squeezing 1 rad past the reference's fingers from the end of the pre-grasp closes
+    /// them while the palm is still on its way, and the mustard bottle is knocked over (the
+    /// scripted grasp of `grasp_check.py` holds it when the squeeze starts halfway to the lift
+    /// frame or later and drops it when it starts at the pre-grasp; docs/results.md "Session 30").
+    pub grasp_squeeze_at_lift: bool,
     /// Blend b in [0, 1] of the reference's finger targets towards the open hand (finger joints
     /// at 0, clipped into their limits) from the start of the episode until
     /// [`APPROACH_OPEN_EXTRA_STEPS`] steps after the pre-grasp: target = (1 - b) q_ref + b q_open.
@@ -185,6 +193,10 @@ pub struct ObjectServo {
 
 /// Largest |component| (m) of `grasp_palm_offset` accepted (the widest root slide's half range).
 pub const MAX_GRASP_PALM_OFFSET: f64 = 0.4;
+
+/// Rise (m) of the reference object over its first manipulation frame that marks the lift frame
+/// of [`TaskConfig::grasp_squeeze_at_lift`] (the grasp frame of `grasp_check.scripted_grasp`).
+pub const SQUEEZE_LIFT_HEIGHT: f64 = 0.01;
 
 /// Height (m) of the object's centre of mass above its start from which the object servo acts
 /// (ours: a held object; below it the servo would chase an object still on the table).
@@ -306,6 +318,9 @@ struct EpisodeState {
     initial_ctrl: Vec<f64>,
     /// The object servo's accumulated error (m s, world frame; [`ObjectServo::integral`]).
     servo_error_sum: Vector3<f64>,
+    /// First episode step whose servo targets carry `grasp_squeeze` (p - 1 with the pre-grasp's
+    /// p steps; later with [`TaskConfig::grasp_squeeze_at_lift`]).
+    squeeze_from: usize,
 }
 
 /// Cached body indices of the robot's hand.
@@ -566,10 +581,27 @@ impl ImitationTask {
             object_com_z0: self.scene.object_com().unwrap().z,
             object_init: init,
             initial_ctrl: ctrl,
+            squeeze_from: self.squeeze_from(),
             ..Default::default()
         };
         self.last_eval = self.evaluate();
         self.observation()
+    }
+
+    /// First step whose targets carry `grasp_squeeze`: p - 1 (the pre-grasp's p steps, upstream's
+    /// timing), or with [`TaskConfig::grasp_squeeze_at_lift`] the step that targets the first
+    /// manipulation frame whose reference object is [`SQUEEZE_LIFT_HEIGHT`] above the first one's
+    /// (the last frame if none is).
+    fn squeeze_from(&self) -> usize {
+        let p = self.episode.pregrasp_steps();
+        if !self.config.grasp_squeeze_at_lift {
+            return p.saturating_sub(1);
+        }
+        let pos = &self.episode.object_pos;
+        let z0 = pos[0].z;
+        let j = pos.iter().position(|x| x.z >= z0 + SQUEEZE_LIFT_HEIGHT).unwrap_or(pos.len() - 1);
+        // reference_qpos(t) targets frame t - p + 1 from t = p on.
+        (p + j).saturating_sub(1)
     }
 
     /// Servo targets that replay the reference at episode step `t` (before the step).
@@ -590,7 +622,7 @@ impl ImitationTask {
                 *qi = (1.0 - b) * *qi + b * open;
             }
             self.scene.ctrl_for_qpos(&q)
-        } else if self.config.grasp_squeeze != 0.0 && t + 1 >= p {
+        } else if self.config.grasp_squeeze != 0.0 && t >= self.state.squeeze_from {
             let mut q = q.clone();
             let joints: &[(&str, f64)] = match self.config.hand {
                 Hand::Adroit => &SQUEEZE_JOINTS,

@@ -51,6 +51,9 @@ pub struct TaskOptions {
     /// Adroit, residual actions: world-frame palm displacement (m) added to the root slides'
     /// reference targets after the pre-grasp (`TaskConfig::grasp_palm_offset`; None = off, upstream).
     pub grasp_palm_offset: Option<[f64; 3]>,
+    /// All hands: start `grasp_squeeze` at the reference's lift frame instead of at the end of the
+    /// pre-grasp (`TaskConfig::grasp_squeeze_at_lift`; None = false, upstream's timing).
+    pub grasp_squeeze_at_lift: Option<bool>,
 }
 
 /// Largest `approach_slowdown` accepted.
