@@ -187,7 +187,9 @@ pub struct ObjectServo {
     /// 1/s: metres of correction per metre-second of accumulated error (0 = off). The
     /// proportional servo leaves a held object sagging below its reference by the share of its
     /// weight the slides' springs give way to (the sugar box's zero-residual replay: 1.4-1.8 cm
-    /// below the goal with gain 4, docs/results.md "Session 30"); the integral removes it.
+    /// below the goal with gain 4, docs/results.md "Session 30"); the integral removes most of
+    /// that (three of four lifted boxes end within 0.3 cm of the goal's height). It does not
+    /// remove the mustard bottle's 3 cm (its cause not measured).
     pub integral: f64,
 }
 
