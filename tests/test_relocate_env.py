@@ -787,15 +787,15 @@ def test_1e5_random_steps_stay_finite(data_dir):
 
 
 @pytest.mark.parametrize("obj, seeds", [("005_tomato_soup_can", (0, 1, 2)), ("052_extra_large_clamp", (1, 2, 3)),
-                                        ("025_mug", (0, 1, 2)), ("006_mustard_bottle", (0, 1, 3))])
+                                        ("025_mug", (0, 1, 2)), ("006_mustard_bottle", (0, 1, 2))])
 def test_committed_policies_trained_from_scratch_lift_and_end_within_3cm(data_dir, obj, seeds):
     """The committed tomato soup can, large clamp, mug and mustard bottle policies are from-scratch
-    runs of ``examples/servo_from_scratch.sh`` (no ``init_from``; 0.5, 0.5, 0.2 and 0.9 M steps:
-    19, 30, 22 and 43 min on one core, the mug's and the bottle's with the grasp search,
+    runs of ``examples/servo_from_scratch.sh`` (no ``init_from``; 0.5, 0.5, 0.2 and 0.6 M steps:
+    19, 30, 22 and 29 min on one core, the mug's and the bottle's with the grasp search,
     ``GRASP=1``, the bottle's also with ``AT_LIFT=1``; docs/results.md, "Session 27", "Session 28"
     and "Session 30"): in their own env kwargs (object servo on) each lifts its object over 8 cm
     and ends it within 3 cm of the goal on three stage 2 test seeds (the clamp's seed 0 is one of
-    the 10 % of seeds 0-99 that end more than 3 cm away; the bottle's seed 2 lifts it 7.5 cm)."""
+    the 10 % of seeds 0-99 that end more than 3 cm away)."""
     from pathlib import Path
 
     from stable_baselines3 import PPO
@@ -804,7 +804,7 @@ def test_committed_policies_trained_from_scratch_lift_and_end_within_3cm(data_di
 
     policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1[obj]}.zip"
     meta = load_policy_metadata(policy)
-    assert "init_from" not in meta and meta["num_timesteps"] <= 1_000_000
+    assert "init_from" not in meta and meta["num_timesteps"] <= 600_064
     assert meta["env_kwargs"]["object_servo"] == [4.0, 0.36]
     # The mug's and the bottle's replayed grasps do not hold: their runs added the grasp search's
     # palm offset, the bottle's also the squeeze from the reference's lift frame.
