@@ -41,30 +41,20 @@ def scripted(data: str, sequence: str, squeeze: float) -> None:
 
 
 def replay(data: str, sequence: str, episodes: int, squeeze: float, offset: list[float] | None) -> None:
-    import gymnasium as gym
-
-    import vividex_envs  # noqa: F401  (registers the envs)
+    from vividex_envs.rl.evaluate import evaluate
     from vividex_envs.rl.grasp_search import SEARCH_SEED
 
     print("\n| grasp_squeeze_at_lift | SR10 | SR3 | mean largest lift (cm) | lifted 5 cm |")
     print("|---|---|---|---|---|")
     for at_lift in (False, True):
-        kw = {**RECIPE, "grasp_squeeze": squeeze, "grasp_squeeze_at_lift": at_lift}
+        kw = {**RECIPE, "trajectory": sequence, "grasp_squeeze": squeeze, "grasp_squeeze_at_lift": at_lift}
         if offset is not None:
             kw["grasp_palm_offset"] = offset
-        env = gym.make("ViViDex-Relocate-v0", trajectory=sequence, data_dir=data, mode="test", stage=2, **kw)
-        rows = []
-        for seed in range(SEARCH_SEED, SEARCH_SEED + episodes):
-            env.reset(seed=seed)
-            zero = np.zeros(env.action_space.shape, np.float32)
-            while True:
-                _, _, te, tr, _ = env.step(zero)
-                if te or tr:
-                    break
-            m = env.unwrapped.metrics()
-            rows.append((m["SR10"], m["SR3"], m["max_lift"]))
-        a = np.asarray(rows)
-        print(f"| {at_lift} | {a[:, 0].mean():.2f} | {a[:, 1].mean():.2f} | {100 * a[:, 2].mean():.1f} | {(a[:, 2] > 0.05).mean():.2f} |")
+        # The zero-residual replay ("reference" = reference_actions(), zeros in residual mode).
+        res = evaluate("reference", episodes=episodes, seed=SEARCH_SEED, data_dir=data, env_kwargs=kw,
+                       mode="test", stage=2)
+        m, lifts = res["mean"], np.array([r["max_lift"] for r in res["episodes"]])
+        print(f"| {at_lift} | {m['SR10']:.2f} | {m['SR3']:.2f} | {100 * m['max_lift']:.1f} | {(lifts > 0.05).mean():.2f} |")
 
 
 def main() -> None:
