@@ -29,7 +29,8 @@
 # AT_LIFT=1 (default 0) adds grasp_squeeze_at_lift: the squeeze starts at the reference's lift
 #   frame, not at the end of the pre-grasp (the mustard bottle's replay lifts only so, "Session 30").
 # SERVO (default "4.0, 0.36") is the object servo's (gain, damping[, integral]); "4.0, 0.36, 4.0"
-#   adds the integral term that removes a held object's sag ("Session 30").
+#   adds the integral term (it removes most of the sugar box's sag in its replay, not the
+#   bottle's; "Session 30").
 # CPU pins the run to one core with taskset (leave it out, or "-", to run unpinned).
 # Needs VIVIDEX_DATA or DATA_DIR (default ../shared/vividex-data).
 set -euo pipefail
