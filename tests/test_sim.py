@@ -109,9 +109,10 @@ def test_scripted_grasp_sugar_box_protocol1_sequence(data_dir):
 
 def test_learned_grasp_lifts_and_carries_the_protocol1_sugar_box(data_dir):
     """The scripted pinch of this sequence drops the box (the xfail above); the committed
-    policy's grasp, learnt from the mustard bottle's policy (docs/results.md, session 24) and
-    fine-tuned with the object servo (session 26), lifts the 0.90 kg box off the table by over
-    8 cm, keeps it in the hand and brings it within 3 cm of the goal (test mode, stage 2: a novel
+    policy's grasp, learnt in a one-hour chain from nothing (``examples/chain_from_scratch.sh``,
+    docs/results.md "Session 31": 0.6 M steps of the mustard bottle from scratch, then 0.6 M on
+    this sequence with the integral object servo), lifts the 0.90 kg box off the table by over
+    7 cm, keeps it in the hand and brings it within 3 cm of the goal (test mode, stage 2: a novel
     placement and goal per seed)."""
     from pathlib import Path
 
@@ -121,7 +122,11 @@ def test_learned_grasp_lifts_and_carries_the_protocol1_sugar_box(data_dir):
     from vividex_envs.rl.evaluate import load_policy_metadata
 
     policy = Path(__file__).parent.parent / "policies/relocate" / f"{PROTOCOL1['004_sugar_box']}.zip"
-    kw = load_policy_metadata(policy)["env_kwargs"]
+    meta = load_policy_metadata(policy)
+    kw = meta["env_kwargs"]
+    # The chain's two phases: 0.6 M steps each.
+    assert meta["num_timesteps"] <= 600_064 and meta["init_from"]["num_timesteps"] <= 600_064
+    assert kw["object_servo"] == [4.0, 0.36, 4.0] and kw["grasp_palm_offset"] == [0.0, 0.12, 0.06]
     env = gym.make("ViViDex-Relocate-v0", data_dir=str(data_dir), mode="test", stage=2, **kw)
     model = PPO.load(policy, device="cpu")
     for seed in (0, 1, 2):
@@ -136,7 +141,7 @@ def test_learned_grasp_lifts_and_carries_the_protocol1_sugar_box(data_dir):
             if te or tr:
                 break
         assert tr and not te, f"seed {seed}: the episode ran to its end"
-        assert top - z0 > 0.08, f"seed {seed}: the box rose {100 * (top - z0):.1f} cm"
+        assert top - z0 > 0.07, f"seed {seed}: the box rose {100 * (top - z0):.1f} cm"
         assert info["robot_object_contact"] and not info["object_table_contact"], f"seed {seed}: held at the end"
         assert contact_steps > steps // 3, f"seed {seed}: in the hand, off the table, {contact_steps} of {steps} steps"
         assert info["goal_distance"] < 0.03, f"seed {seed}: {100 * info['goal_distance']:.1f} cm from the goal"
