@@ -32,34 +32,54 @@ from pathlib import Path
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 
-def _time_steps(policy, batches, steps: int, warmup: int) -> tuple[list[float], list[float]]:
-    """Wall and CPU (process) seconds per step; with one torch thread the CPU time is what the step
-    costs on an idle core, the wall time also counts the waits for the other sessions' processes."""
+def _time_steps(runs, steps: int, warmup: int) -> list[tuple[list[float], list[float]]]:
+    """Wall and CPU (process) seconds per step of each ``(policy, batches)`` in ``runs``, their steps
+    interleaved (ours, peer, ours, ...) so that a slower or faster spell of this shared VM (its
+    speed drifts by up to 1.6x between minutes) falls on both alike and their ratio holds. With
+    one torch thread the CPU time is what the step costs on an idle core; the wall time also counts
+    the waits for other processes."""
     import torch
 
-    opt = torch.optim.AdamW(policy.parameters(), lr=1e-4, weight_decay=1e-6)
-    policy.train()
-    out, cpu = [], []
+    opts = [torch.optim.AdamW(p.parameters(), lr=1e-4, weight_decay=1e-6) for p, _ in runs]
+    out = [([], []) for _ in runs]
+    for policy, _ in runs:
+        policy.train()
     for i in range(warmup + steps):
-        b = batches[i % len(batches)]
-        c0 = time.process_time()
-        t0 = time.perf_counter()
-        loss, _ = policy.forward(b)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        dt = time.perf_counter() - t0
-        if i >= warmup:
-            out.append(dt)
-            cpu.append(time.process_time() - c0)
-    return out, cpu
+        for (policy, batches), opt, (wall, cpu) in zip(runs, opts, out):
+            b = batches[i % len(batches)]
+            c0 = time.process_time()
+            t0 = time.perf_counter()
+            loss, _ = policy.forward(b)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            dt = time.perf_counter() - t0
+            if i >= warmup:
+                wall.append(dt)
+                cpu.append(time.process_time() - c0)
+    return out
+
+
+def _time_encoder(pointnet, clouds, reps: int = 10) -> tuple[float, float]:
+    """Median seconds of forward + backward of ``pointnet`` on ``clouds`` (B, N, C), in its own
+    order (``DP3PointNet.forward``: in-place ReLUs, the last after the max-pool) and in the plain
+    ``head(max(point_mlp(x)))`` order of the same layers, interleaved."""
+    plain = lambda x: pointnet.head(pointnet.point_mlp(x).max(dim=-2).values)  # noqa: E731
+    own, ref = [], []
+    for i in range(reps + 2):
+        for f, acc in ((pointnet, own), (plain, ref)):
+            t0 = time.perf_counter()
+            f(clouds).sum().backward()
+            if i >= 2:
+                acc.append(time.perf_counter() - t0)
+    return statistics.median(own), statistics.median(ref)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--points", type=int, default=512, help="points per cloud (DP3: 512, upstream BC: 2048)")
     ap.add_argument("--episodes", type=int, default=3, help="episodes collected for the write benchmark")
-    ap.add_argument("--steps", type=int, default=5, help="timed training steps (after 2 warm-up steps)")
+    ap.add_argument("--steps", type=int, default=10, help="timed training steps (after 2 warm-up steps)")
     ap.add_argument("--batch-size", type=int, default=64)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1: best on this shared 2-core VM)")
     ap.add_argument("--policy", default="vividex_dp3_cpu", choices=("vividex_dp3_cpu", "vividex_dp3"))
@@ -96,7 +116,6 @@ def main() -> int:
         sampler = WindowSampler(ds, list(cfg.input_features), cfg.n_obs_steps, cfg.horizon)
         rng = np.random.default_rng(0)
         batches = [pre(_to_torch(sampler.sample(rng, a.batch_size))) for _ in range(3)]
-        ours, ours_cpu = _time_steps(policy, batches, a.steps, 2)
 
         # Peer: LeRobot's diffusion policy, same UNet and schedule, state + a 60-D environment state.
         pcfg = DiffusionConfig(
@@ -110,14 +129,19 @@ def main() -> int:
         peer = DiffusionPolicy(pcfg)
         pb = [{"observation.state": b["observation.state"], "observation.environment_state": b["observation.state"],
                "action": b["action"], "action_is_pad": b["action_is_pad"]} for b in batches]
-        theirs, theirs_cpu = _time_steps(peer, pb, a.steps, 2)
+        (ours, ours_cpu), (theirs, theirs_cpu) = _time_steps([(policy, batches), (peer, pb)], a.steps, 2)
+        enc = policy.diffusion.encoder.pointnet
+        cloud = batches[0]["observation.point_cloud"]
+        own_s, plain_s = _time_encoder(enc, cloud.reshape(-1, *cloud.shape[-2:]))
 
         n_params = sum(p.numel() for p in policy.parameters())
         print(f"train step, batch {a.batch_size}, {a.points} points, {a.policy} ({n_params / 1e6:.1f} M params, "
               f"down_dims {tuple(cfg.down_dims)}): median {statistics.median(ours):.3f} s "
               f"(min {min(ours):.3f}), CPU time {statistics.median(ours_cpu):.3f} s, over {len(ours)} steps; target <= 0.5 s")
         print(f"peer lerobot diffusion, state + env_state, same UNet: median {statistics.median(theirs):.3f} s, "
-              f"CPU time {statistics.median(theirs_cpu):.3f} s")
+              f"CPU time {statistics.median(theirs_cpu):.3f} s (steps interleaved with ours)")
+        print(f"point encoder forward + backward on the batch's {cloud.shape[0] * cloud.shape[1]} clouds: "
+              f"{own_s:.3f} s (the plain Sequential order of the same layers: {plain_s:.3f} s)")
 
         # select_action: one episode's worth of calls on real observations.
         policy.eval()

@@ -6,6 +6,7 @@ PPO checkpoints do not succeed yet; the success filter is tested against the env
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
 import json
 import os
@@ -43,12 +44,22 @@ def _offline(monkeypatch):
     torch.set_num_threads(1)
 
 
+@contextlib.contextmanager
+def _built_in_env():
+    """The built-in env for a module-scoped fixture: conftest's per-test removal of ``$VIVIDEX_DATA``
+    does not reach it, and the tests replay these datasets in the built-in env."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.delenv("VIVIDEX_DATA", raising=False)
+        yield
+
+
 @pytest.fixture(scope="module")
 def small_dataset(tmp_path_factory) -> Path:
     """Four reference-replay episodes, every one kept, with 256-point target-frame clouds (C = 6)."""
     root = tmp_path_factory.mktemp("lr") / "ds"
     os.environ["HF_HUB_OFFLINE"] = "1"
-    s = lrd.collect(["reference"], root=root, repo_id="local/test", episodes=4, keep="all", seed=3, point_cloud=CLOUD)
+    with _built_in_env():
+        s = lrd.collect(["reference"], root=root, repo_id="local/test", episodes=4, keep="all", seed=3, point_cloud=CLOUD)
     assert s["episodes"] == 4
     return root
 
@@ -278,6 +289,24 @@ def test_dp3_encoder_is_permutation_invariant_and_uses_the_cloud():
         net(torch.randn(1, 10, 6))
 
 
+@pytest.mark.parametrize("layernorm", [True, False])
+def test_dp3_encoder_reordered_forward_is_the_layer_stack(layernorm):
+    """The in-place ReLUs and the last ReLU after the max-pool give the same values and gradients
+    as ``head(max(point_mlp(x)))``, the layers applied in order."""
+    from vividex_envs.lerobot.policies.pointnet import DP3PointNet
+
+    torch.manual_seed(1)
+    net = DP3PointNet(6, (32, 64, 128), 64, use_layernorm=layernorm).double()
+    pts = torch.randn(3, 2, 200, 6, dtype=torch.float64)
+    out = net(pts)
+    plain = net.head(net.point_mlp(pts).max(dim=-2).values)
+    torch.testing.assert_close(out, plain, rtol=0, atol=0)
+    g = torch.randn_like(out)
+    params = list(net.parameters())
+    for a, b in zip(torch.autograd.grad(out, params, g), torch.autograd.grad(plain, params, g)):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+
 @pytest.mark.parametrize("policy_type,overrides", [("vividex_dp3_cpu", TINY_FAST), ("vividex_pointnet_bc", {})])
 def test_training_lowers_the_loss_and_the_checkpoint_reloads(tmp_path, small_dataset, policy_type, overrides):
     s = train_visual(small_dataset, tmp_path / "run", policy_type=policy_type, steps=60, batch_size=16,
@@ -356,8 +385,9 @@ def all_frame_dataset(tmp_path_factory) -> Path:
     """Two reference-replay episodes with 64-point frame='all' clouds (Adroit: 6 + 3 x 6 = 24 channels)."""
     root = tmp_path_factory.mktemp("lr_all") / "ds"
     os.environ["HF_HUB_OFFLINE"] = "1"
-    s = lrd.collect(["reference"], root=root, repo_id="local/all", episodes=2, keep="all", seed=5,
-                    point_cloud={"num_points": 64, "frame": "all"})
+    with _built_in_env():
+        s = lrd.collect(["reference"], root=root, repo_id="local/all", episodes=2, keep="all", seed=5,
+                        point_cloud={"num_points": 64, "frame": "all"})
     assert s["episodes"] == 2
     return root
 

@@ -73,6 +73,8 @@ def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
     t.add_argument("--cloud-frame", choices=("world", "target", "hand", "all"), default=None,
                    help="train on these frame features of a dataset collected with --frame all "
                         "(the Table V variants from one dataset)")
+    t.add_argument("--threads", type=positive_int, default=1,
+                   help="torch threads (default 1; 2 on an idle 2-core machine: docs/lerobot.md \"Measured\")")
     t.add_argument("--log-every", type=positive_int, default=50)
     t.add_argument("--save-every", type=positive_int, default=None, help="steps between checkpoints (default: end)")
     t.add_argument("--engine", choices=("vividex", "lerobot"), default="vividex",
@@ -131,7 +133,7 @@ def _cmd_train_visual(a: argparse.Namespace) -> int:
     s = train_visual(a.dataset, a.out, policy_type=a.policy, steps=a.steps, batch_size=a.batch_size, seed=a.seed,
                      repo_id=a.repo_id, overrides=a.policy_kwargs, device=a.device, log_every=a.log_every,
                      save_every=a.save_every, progress=lambda m: print(m, file=sys.stderr),
-                     cloud_frame=a.cloud_frame)
+                     cloud_frame=a.cloud_frame, torch_threads=a.threads)
     print(f"{a.policy}: {s['steps']} steps, loss {s['first_loss']:.4f} -> {s['last_loss']:.4f}, "
           f"{s['step_s']:.3f} s/step; checkpoint {s['checkpoint']}")
     return 0
