@@ -233,6 +233,44 @@ def test_commit_killed_inside_the_writer_is_rolled_back(tmp_path):
     assert ds.num_episodes == 3 and ds.num_frames == 180
 
 
+def test_video_is_the_render_of_each_frame_and_policies_do_not_read_it(tmp_path):
+    """``video=``: an H.264 ``observation.images.scene`` whose frames decode to the env's render of
+    the same state; a resume asking for another size is refused; trained policies list no video input."""
+    import gymnasium as gym
+
+    root = tmp_path / "ds"
+    size = {"width": 64, "height": 48}
+    s = lrd.collect(["reference"], root=root, repo_id="local/vid", episodes=1, keep="all", seed=3,
+                    point_cloud={"num_points": 64}, video=size)
+    assert s["episodes"] == 1
+    ds = LeRobotDataset("local/vid", root=root)
+    ft = ds.meta.features[lrd.VIDEO_KEY]
+    assert ft["dtype"] == "video" and tuple(ft["shape"]) == (48, 64, 3) and ft["info"]["video.codec"] == "h264"
+    assert ds.meta.robot_type == "adroit"
+    env = gym.make("ViViDex-Relocate-v0", mode="test", stage=2, obs_mode="state+pointcloud",
+                   point_cloud={"num_points": 64})
+    env.reset(seed=3)
+    want = torch.from_numpy(env.unwrapped.render_rgb(64, 48)).permute(2, 0, 1).float() / 255.0
+    for _ in range(55):
+        env.step(env.unwrapped.reference_actions()[_])
+    later = torch.from_numpy(env.unwrapped.render_rgb(64, 48)).permute(2, 0, 1).float() / 255.0
+    env.close()
+    got0, got55 = ds[0][lrd.VIDEO_KEY], ds[55][lrd.VIDEO_KEY]
+    assert got0.shape == (3, 48, 64)
+    assert (got0 - want).abs().mean() < 0.03  # lossy codec, same picture
+    # Frame 55 decodes to the render after 55 steps (0.016 here), not to the first one (0.033).
+    assert (got55 - later).abs().mean() < min(0.03, 0.7 * (got55 - want).abs().mean())
+    with pytest.raises(ValueError, match="video"):
+        lrd.collect(["reference"], root=root, repo_id="local/vid", episodes=2, keep="all", seed=3,
+                    video={"width": 32, "height": 32})
+    with pytest.raises(ValueError, match="width"):
+        lrd.collect(["reference"], root=tmp_path / "bad", repo_id="local/bad", episodes=1, video={"width": 63})
+    train_visual(root, tmp_path / "run", policy_type="vividex_pointnet_bc", steps=2, batch_size=4)
+    policy, *_ = load_lerobot_policy(tmp_path / "run")
+    assert lrd.VIDEO_KEY not in policy.config.input_features
+    assert set(policy.config.input_features) == {"observation.state", "observation.point_cloud"}
+
+
 def test_push_to_hub_goes_up_to_the_upload(small_dataset, monkeypatch):
     """push_dataset drives LeRobot's push_to_hub up to the upload call (the network is cut there)."""
     import huggingface_hub
@@ -346,9 +384,13 @@ def test_cli_collect_train_evaluate(tmp_path, small_dataset):
     from vividex_envs.cli import main
 
     assert main(["collect", "--policy", "reference", "--episodes", "1", "--root", str(tmp_path / "d"),
-                 "--repo-id", "local/cli", "--keep", "all", "--quiet", "--points", "64"]) == 0
+                 "--repo-id", "local/cli", "--keep", "all", "--quiet", "--points", "64",
+                 "--video", "--video-size", "32", "24"]) == 0
+    vid = LeRobotDataset("local/cli", root=tmp_path / "d").meta.features[lrd.VIDEO_KEY]
+    assert tuple(vid["shape"]) == (24, 32, 3)
     assert main(["train-visual", "--dataset", str(tmp_path / "d"), "--policy", "vividex_pointnet_bc",
-                 "--steps", "2", "--batch-size", "4", "--out", str(tmp_path / "run")]) == 0
+                 "--steps", "2", "--batch-size", "4", "--threads", "2", "--out", str(tmp_path / "run")]) == 0
+    assert torch.get_num_threads() == 2
     assert main(["evaluate", str(tmp_path / "run"), "--episodes", "1", "--out", str(tmp_path / "ev")]) == 0
     assert json.loads((tmp_path / "ev.json").read_text())["policy_type"] == "vividex_pointnet_bc"
     assert main(["train-visual", "--dataset", str(tmp_path / "d"), "--steps", "2", "--out", str(tmp_path / "run")]) == 2

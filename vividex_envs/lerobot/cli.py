@@ -48,6 +48,10 @@ def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
                    help="point channels: world xyz (3), target (6), hand (21), all (24); default world")
     c.add_argument("--sampling", choices=("uniform", "fps"), default=None, help="point sampling (default uniform)")
     c.add_argument("--state-only", action="store_true", help="no point clouds: observation.state only")
+    c.add_argument("--video", action="store_true",
+                   help="also store the env's RGB render of each frame as observation.images.scene (H.264 mp4)")
+    c.add_argument("--video-size", type=positive_int, nargs=2, default=None, metavar=("WIDTH", "HEIGHT"),
+                   help="with --video: frame size (default 256 256)")
     c.add_argument("--push-to-hub", action="store_true", help="upload the dataset at the end")
     c.add_argument("--private", action="store_true", help="with --push-to-hub: a private repository")
     c.add_argument("--quiet", action="store_true", help="no per-episode lines")
@@ -92,7 +96,10 @@ def _cmd_collect(a: argparse.Namespace) -> int:
         pc = pc or True
     elif a.points or a.frame or a.sampling:
         raise ValueError("--points / --frame / --sampling need point clouds; drop --state-only")
-    s = collect(a.policy, root=a.root, point_cloud=pc, repo_id=a.repo_id, episodes=a.episodes, seed=a.seed,
+    if a.video_size and not a.video:
+        raise ValueError("--video-size needs --video")
+    video = ({"width": a.video_size[0], "height": a.video_size[1]} if a.video_size else True) if a.video else None
+    s = collect(a.policy, root=a.root, point_cloud=pc, video=video, repo_id=a.repo_id, episodes=a.episodes, seed=a.seed,
                 max_attempts=a.max_attempts, keep=a.keep, success_metric=a.success_metric, data_dir=a.data_dir,
                 env_kwargs=a.env_kwargs, push_to_hub=a.push_to_hub, private=a.private,
                 progress=None if a.quiet else (lambda m: print(m, file=sys.stderr)))

@@ -19,6 +19,9 @@ key                         dtype/shape  value
 ``next.reward``             f32 (1,)     reward of that step
 ``next.done``               bool (1,)    last step of the episode
 ``task``                    string       e.g. ``"relocate the tomato soup can to the goal"``
+``observation.images.scene`` video (H,W,3) optional (``video=``): the env's RGB render of the
+                                         frame (``render_rgb``, target marker shown), for people to
+                                         look at; the point-cloud policies do not read it
 ==========================  ===========  ==========================================================
 
 Crash safety. LeRobot's parquet files are only readable once ``finalize`` wrote their footers, so
@@ -53,6 +56,7 @@ __all__ = [
     "JOURNAL",
     "STATE_KEY",
     "CLOUD_KEY",
+    "VIDEO_KEY",
     "collect",
     "dataset_features",
     "load_journal",
@@ -64,6 +68,14 @@ __all__ = [
 #: Keys of the dataset features.
 STATE_KEY = "observation.state"
 CLOUD_KEY = "observation.point_cloud"
+VIDEO_KEY = "observation.images.scene"
+#: Default size and camera of the optional rendered video (``collect(video=True)``).
+VIDEO_DEFAULTS = {"width": 256, "height": 256, "camera": None}
+#: Codec of the video: H.264 encodes a 60-frame 256 x 256 episode in well under a second on one
+#: core (LeRobot's default, SVT-AV1, is slower) and every player reads it.
+VIDEO_CODEC = "h264"
+#: ``info.json``'s ``robot_type`` per env ``hand``.
+ROBOT_TYPES = {"adroit": "adroit", "allegro": "ur5_allegro"}
 #: The collector's journal, relative to the dataset root.
 JOURNAL = "meta/vividex_collect.json"
 _BACKUP = ".vividex_commit"
@@ -99,7 +111,8 @@ def task_string(object_id: str) -> str:
     return f"relocate the {name.replace('_', ' ')} to the goal"
 
 
-def dataset_features(state_dim: int, action_dim: int = 30, cloud_shape: tuple[int, int] | None = None) -> dict:
+def dataset_features(state_dim: int, action_dim: int = 30, cloud_shape: tuple[int, int] | None = None,
+                     video_shape: tuple[int, int, int] | None = None) -> dict:
     """LeRobot ``features`` of a collected dataset (see the module table)."""
     from vividex_envs.envs.relocate import OBSERVATION_LAYOUT  # noqa: F401  (documents the state layout)
 
@@ -112,7 +125,28 @@ def dataset_features(state_dim: int, action_dim: int = 30, cloud_shape: tuple[in
     if cloud_shape is not None:
         feats[CLOUD_KEY] = {"dtype": "float32", "shape": tuple(int(x) for x in cloud_shape),
                             "names": ["point", "channel"]}
+    if video_shape is not None:
+        feats[VIDEO_KEY] = {"dtype": "video", "shape": tuple(int(x) for x in video_shape),
+                            "names": ["height", "width", "channels"]}
     return feats
+
+
+def _video_settings(video: bool | dict[str, Any] | None) -> dict[str, Any] | None:
+    """``collect``'s ``video`` argument as ``{"width", "height", "camera"}``, or None for no video."""
+    if video is None or video is False:
+        return None
+    if video is True:
+        return dict(VIDEO_DEFAULTS)
+    if not isinstance(video, dict):
+        raise ValueError(f"video must be a bool or a dict of {sorted(VIDEO_DEFAULTS)}, got {video!r}")
+    unknown = set(video) - set(VIDEO_DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown video option(s) {sorted(unknown)}: expected {sorted(VIDEO_DEFAULTS)}")
+    out = {**VIDEO_DEFAULTS, **video}
+    for k in ("width", "height"):
+        if isinstance(out[k], bool) or not isinstance(out[k], int) or not 16 <= out[k] <= 2048 or out[k] % 2:
+            raise ValueError(f"video {k} must be an even int in [16, 2048], got {out[k]!r}")
+    return out
 
 
 # ---------------------------------------------------------------------------------------- journal
@@ -241,7 +275,8 @@ def _sigterm_as_interrupt() -> contextlib.AbstractContextManager:
     return cm()
 
 
-def _rollout(env, source: _Source, seed: int, obs_has_cloud: bool) -> tuple[list[dict[str, Any]], dict[str, float]]:
+def _rollout(env, source: _Source, seed: int, obs_has_cloud: bool,
+             video: dict[str, Any] | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
     """One deterministic episode; frames in memory and the episode metrics."""
     obs, _ = env.reset(seed=int(seed))
     ref = env.unwrapped.reference_actions() if source.model is None else None
@@ -256,6 +291,8 @@ def _rollout(env, source: _Source, seed: int, obs_has_cloud: bool) -> tuple[list
         frame = {STATE_KEY: proprioception(obs), "action": a}
         if obs_has_cloud:
             frame[CLOUD_KEY] = np.asarray(obs["point_cloud"], dtype=np.float32)
+        if video is not None:
+            frame[VIDEO_KEY] = env.unwrapped.render_rgb(video["width"], video["height"], video["camera"])
         obs, r, terminated, truncated, info = env.step(a)
         frame["next.reward"] = np.array([r], dtype=np.float32)
         frame["next.done"] = np.array([bool(terminated or truncated)])
@@ -281,6 +318,7 @@ def collect(
     env_kwargs: dict[str, Any] | None = None,
     stage: int = 2,
     point_cloud: dict[str, Any] | None | bool = True,
+    video: bool | dict[str, Any] | None = None,
     push_to_hub: bool = False,
     private: bool = False,
     progress: Callable[[str], None] | None = None,
@@ -308,6 +346,10 @@ def collect(
             or ``False`` for a state-only dataset. The env then runs with
             ``obs_mode="state+pointcloud"``: the state policy reads ``state``, the dataset gets
             ``agent_pos`` and ``point_cloud``.
+        video: ``True`` (256 x 256 from the env's default render camera), a dict of ``width``,
+            ``height``, ``camera`` (a camera name or dict, as for ``render_rgb``), or None / False
+            (default: none; on a resume, the dataset's own setting). Adds ``observation.images.scene``,
+            the RGB render of each frame, encoded as H.264 mp4 by LeRobot's writer.
         push_to_hub: upload the dataset at the end (``LeRobotDataset.push_to_hub``).
 
     Returns:
@@ -329,6 +371,7 @@ def collect(
     max_attempts = int(max_attempts) if max_attempts is not None else 10 * int(episodes)
     if max_attempts <= 0:
         raise ValueError(f"max_attempts must be positive, got {max_attempts!r}")
+    requested_video = _video_settings(video)
     say = progress or (lambda _m: None)
     root = Path(root).expanduser().resolve()
     staging = root.with_name(root.name + ".partial")
@@ -358,6 +401,9 @@ def collect(
         for k, v in (("seed", seed), ("keep", keep), ("success_metric", success_metric), ("stage", stage)):
             if settings[k] != v:
                 raise ValueError(f"{root} was collected with {k}={settings[k]!r}; got {k}={v!r}")
+        settings.setdefault("video", None)  # journals before the video option
+        if requested_video is not None and requested_video != settings["video"]:
+            raise ValueError(f"{root} was collected with video={settings['video']!r}; got video={requested_video!r}")
     else:
         if not policies:
             raise ValueError("give at least one policy (a PPO zip, a run directory or 'reference')")
@@ -365,7 +411,8 @@ def collect(
         if point_cloud is not False and point_cloud is not None:
             vision = {"obs_mode": "state+pointcloud", "point_cloud": None if point_cloud is True else dict(point_cloud)}
         sources = [_source_for(p, {**vision, **(env_kwargs or {})}) for p in policies]
-        settings = {"seed": int(seed), "keep": keep, "success_metric": success_metric, "stage": int(stage)}
+        settings = {"seed": int(seed), "keep": keep, "success_metric": success_metric, "stage": int(stage),
+                    "video": requested_video}
         journal = {"format": _JOURNAL_FORMAT, "repo_id": repo_id, "settings": settings, "sources": [],
                    "episodes": 0, "frames": 0, "files": [], "features": None, "fps": None}
     resumed = journal["episodes"] > 0
@@ -400,7 +447,8 @@ def collect(
                     fps = int(env.metadata["render_fps"])
                     while src.kept < episodes and src.attempts < max_attempts:
                         t0 = time.perf_counter()
-                        frames, metrics = _rollout(env, src, settings["seed"] + src.attempts, has_cloud)
+                        frames, metrics = _rollout(env, src, settings["seed"] + src.attempts, has_cloud,
+                                                   settings["video"])
                         t_roll += time.perf_counter() - t0
                         src.attempts += 1
                         ok = keep == "all" or metrics.get(success_metric, 0.0) >= 0.5
@@ -413,7 +461,8 @@ def collect(
                             continue
                         feats = dataset_features(
                             frames[0][STATE_KEY].shape[0], frames[0]["action"].shape[0],
-                            frames[0][CLOUD_KEY].shape if has_cloud else None)
+                            frames[0][CLOUD_KEY].shape if has_cloud else None,
+                            frames[0][VIDEO_KEY].shape if VIDEO_KEY in frames[0] else None)
                         if journal["features"] is None:
                             journal["features"], journal["fps"] = _jsonable(feats), fps
                         elif _jsonable(feats) != journal["features"] or fps != journal["fps"]:
@@ -424,7 +473,8 @@ def collect(
                         with deferred.signals():
                             src.kept += 1
                             journal["sources"] = [s.as_json() for s in sources]
-                            _commit(LeRobotDataset, root, staging, repo_id, fps, feats, frames, src.task, journal)
+                            _commit(LeRobotDataset, root, staging, repo_id, fps, feats, frames, src.task, journal,
+                                    robot_type=ROBOT_TYPES.get(env.unwrapped.hand, env.unwrapped.hand))
                         t_write += time.perf_counter() - t0
                         frames_written += len(frames)
                 finally:
@@ -460,12 +510,15 @@ def _jsonable(feats: dict) -> dict:
 
 
 def _commit(LeRobotDataset, root: Path, staging: Path, repo_id: str, fps: int, feats: dict,
-            frames: list[dict[str, Any]], task: str, journal: dict[str, Any]) -> None:
+            frames: list[dict[str, Any]], task: str, journal: dict[str, Any], robot_type: str = "adroit") -> None:
     """Write one episode and finalise (see the module docstring: crash safety)."""
+    from lerobot.configs.video import RGBEncoderConfig
+
     first = not root.is_dir()
+    videos = {"rgb_encoder": RGBEncoderConfig(vcodec=VIDEO_CODEC)} if VIDEO_KEY in feats else {}
     if first:
-        ds = LeRobotDataset.create(repo_id, fps=fps, features=feats, root=staging, robot_type="adroit",
-                                   use_videos=False)
+        ds = LeRobotDataset.create(repo_id, fps=fps, features=feats, root=staging, robot_type=robot_type,
+                                   use_videos=bool(videos), **videos)
         target = staging
     else:
         backup = root / _BACKUP
@@ -473,7 +526,7 @@ def _commit(LeRobotDataset, root: Path, staging: Path, repo_id: str, fps: int, f
             shutil.rmtree(backup)
         backup.mkdir()
         shutil.copytree(root / "meta", backup / "meta")  # holds the journal of the last commit
-        ds = LeRobotDataset.resume(repo_id, root=root)
+        ds = LeRobotDataset.resume(repo_id, root=root, **videos)
         target = root
     try:
         for f in frames:

@@ -29,10 +29,18 @@ from lerobot.utils.constants import OBS_STATE
 
 from .pointnet import check_cloud_channels
 
-__all__ = ["OBS_POINT_CLOUD", "VividexDP3Config", "VividexDP3CpuConfig"]
+__all__ = ["OBS_POINT_CLOUD", "VividexDP3Config", "VividexDP3CpuConfig", "drop_video_inputs"]
 
 #: Dataset / batch key of the point cloud.
 OBS_POINT_CLOUD = "observation.point_cloud"
+
+
+def drop_video_inputs(config: PreTrainedConfig) -> None:
+    """Remove the VISUAL inputs (a dataset's rendered video, ``vividex collect --video``) from
+    ``config.input_features``: the video is for people to look at; these policies read the state
+    and the cloud. Their checkpoints then list only the inputs they use."""
+    if config.input_features:
+        config.input_features = {k: ft for k, ft in config.input_features.items() if ft.type is not FeatureType.VISUAL}
 
 
 @PreTrainedConfig.register_subclass("vividex_dp3")
@@ -104,6 +112,7 @@ class VividexDP3Config(DiffusionConfig):
         return ft
 
     def validate_features(self) -> None:
+        drop_video_inputs(self)
         if self.robot_state_feature is None:
             raise ValueError(f"the inputs need {OBS_STATE!r} (proprioception); got {sorted(self.input_features or {})}")
         if len(self.robot_state_feature.shape) != 1:

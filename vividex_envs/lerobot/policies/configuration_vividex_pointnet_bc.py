@@ -17,6 +17,7 @@ from lerobot.optim import AdamConfig
 from lerobot.utils.constants import OBS_STATE
 
 from .configuration_vividex_dp3 import OBS_POINT_CLOUD
+from .configuration_vividex_dp3 import drop_video_inputs
 from .pointnet import check_cloud_channels
 
 __all__ = ["VividexPointNetBCConfig"]
@@ -56,6 +57,7 @@ class VividexPointNetBCConfig(PreTrainedConfig):
         return (self.input_features or {}).get(self.point_cloud_key)
 
     def validate_features(self) -> None:
+        drop_video_inputs(self)
         if self.robot_state_feature is None:
             raise ValueError(f"the inputs need {OBS_STATE!r} (proprioception); got {sorted(self.input_features or {})}")
         ft = self.point_cloud_feature
