@@ -83,6 +83,7 @@ def main() -> int:
     ap.add_argument("--batch-size", type=int, default=64)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1: best on this shared 2-core VM)")
     ap.add_argument("--policy", default="vividex_dp3_cpu", choices=("vividex_dp3_cpu", "vividex_dp3"))
+    ap.add_argument("--video", action="store_true", help="write the datasets with the 256 x 256 rendered video too")
     a = ap.parse_args()
 
     import numpy as np
@@ -104,9 +105,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "ds"
         s = collect(["reference"], root=root, repo_id="local/bench", episodes=a.episodes, keep="all",
-                    point_cloud={"num_points": a.points})
+                    point_cloud={"num_points": a.points}, video=True if a.video else None)
         t = s["timing"]
-        print(f"write: {t['frames_written']} frames with ({a.points}, 3) clouds in {t['write_s']:.2f} s: "
+        print(f"write: {t['frames_written']} frames with ({a.points}, 3) clouds{' and 256 x 256 video' if a.video else ''} in {t['write_s']:.2f} s: "
               f"{t['frames_written_per_s']:.0f} frames/s ({t['write_s'] / a.episodes:.2f} s per 60-frame episode commit); "
               f"rollout {t['rollout_s'] / t['frames_written'] * 1e3:.1f} ms/frame")
 

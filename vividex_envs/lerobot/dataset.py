@@ -71,8 +71,8 @@ CLOUD_KEY = "observation.point_cloud"
 VIDEO_KEY = "observation.images.scene"
 #: Default size and camera of the optional rendered video (``collect(video=True)``).
 VIDEO_DEFAULTS = {"width": 256, "height": 256, "camera": None}
-#: Codec of the video: H.264 encodes a 60-frame 256 x 256 episode in well under a second on one
-#: core (LeRobot's default, SVT-AV1, is slower) and every player reads it.
+#: Codec of the video: H.264, which every player reads; it encodes faster here than LeRobot's
+#: default SVT-AV1 (a 60-frame 256 x 256 episode adds ~1.1 s to its commit, SVT-AV1 ~1.6 s).
 VIDEO_CODEC = "h264"
 #: ``info.json``'s ``robot_type`` per env ``hand``.
 ROBOT_TYPES = {"adroit": "adroit", "allegro": "ur5_allegro"}
