@@ -16,8 +16,7 @@ from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamConfig
 from lerobot.utils.constants import OBS_STATE
 
-from .configuration_vividex_dp3 import OBS_POINT_CLOUD
-from .configuration_vividex_dp3 import drop_video_inputs
+from .configuration_vividex_dp3 import OBS_POINT_CLOUD, drop_video_inputs
 from .pointnet import check_cloud_channels
 
 __all__ = ["VividexPointNetBCConfig"]

@@ -72,7 +72,8 @@ class DP3PointNet(nn.Module):
         the ReLUs run in place on the LayerNorm outputs (LayerNorm's and Linear's backward read
         their inputs, not their outputs), and the last layer's ReLU runs after the max-pool, on
         ``(..., H)`` instead of ``(..., N, H)`` (ReLU is monotonic, so ``max_n relu(y_n) =
-        relu(max_n y_n)``). On the CPU this takes 40 % off the encoder's forward + backward.
+        relu(max_n y_n)``). On this CPU, forward + backward at 512 points: 0.182 s against 0.215 s
+        in the plain order (benchmarks/README.md, session 32).
         """
         if points.shape[-1] != self.in_channels:
             raise ValueError(f"point cloud has {points.shape[-1]} channels, the encoder expects {self.in_channels}")
