@@ -9,20 +9,20 @@ own writer (``LeRobotDataset.create`` / ``resume``, ``add_frame``, ``save_episod
 
 Per frame:
 
-==========================  ===========  ==========================================================
-key                         dtype/shape  value
-==========================  ===========  ==========================================================
-``observation.state``       f32 (D,)     robot proprioception: ``agent_pos`` of the point-cloud obs
-                                         modes, else hand joint positions then velocities (60)
-``observation.point_cloud`` f32 (N, C)   the env's ``point_cloud`` (only with a point-cloud obs mode)
-``action``                  f32 (30,)    the action applied (clipped to [-1, 1])
-``next.reward``             f32 (1,)     reward of that step
-``next.done``               bool (1,)    last step of the episode
-``task``                    string       e.g. ``"relocate the tomato soup can to the goal"``
-``observation.images.scene`` video (H,W,3) optional (``video=``): the env's RGB render of the
-                                         frame (``render_rgb``, target marker shown), for people to
-                                         look at; the point-cloud policies do not read it
-==========================  ===========  ==========================================================
+============================  =============  ==========================================================
+key                           dtype/shape    value
+============================  =============  ==========================================================
+``observation.state``         f32 (D,)       robot proprioception: ``agent_pos`` of the point-cloud obs
+                                             modes, else hand joint positions then velocities (60)
+``observation.point_cloud``   f32 (N, C)     the env's ``point_cloud`` (only with a point-cloud obs mode)
+``action``                    f32 (30,)      the action applied (clipped to [-1, 1])
+``next.reward``               f32 (1,)       reward of that step
+``next.done``                 bool (1,)      last step of the episode
+``task``                      string         e.g. ``"relocate the tomato soup can to the goal"``
+``observation.images.scene``  video (H,W,3)  optional (``video=``): the env's RGB render of the
+                                             frame (``render_rgb``, target marker shown), for people to
+                                             look at; the point-cloud policies do not read it
+============================  =============  ==========================================================
 
 Crash safety. LeRobot's parquet files are only readable once ``finalize`` wrote their footers, so
 every kept episode is committed on its own: rolled out in memory, then ``resume`` (or ``create``),
