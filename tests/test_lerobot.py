@@ -380,7 +380,7 @@ def test_evaluate_respects_action_chunks(tmp_path, small_dataset, monkeypatch):
     assert again["episodes"][0]["return"] == res["episodes"][0]["return"]
 
 
-def test_cli_collect_train_evaluate(tmp_path, small_dataset):
+def test_cli_collect_train_evaluate(tmp_path, small_dataset, capsys):
     from vividex_envs.cli import main
 
     assert main(["collect", "--policy", "reference", "--episodes", "1", "--root", str(tmp_path / "d"),
@@ -393,6 +393,16 @@ def test_cli_collect_train_evaluate(tmp_path, small_dataset):
     assert torch.get_num_threads() == 2
     assert main(["evaluate", str(tmp_path / "run"), "--episodes", "1", "--out", str(tmp_path / "ev")]) == 0
     assert json.loads((tmp_path / "ev.json").read_text())["policy_type"] == "vividex_pointnet_bc"
+    # --override reaches a LeRobot checkpoint's env (it was dropped before session 33), and a bad
+    # value fails in the env, naming the option.
+    assert main(["evaluate", str(tmp_path / "run"), "--episodes", "1", "--out", str(tmp_path / "ev2"),
+                 "--override", '{"approach_slowdown": 2.0}']) == 0
+    ev2 = json.loads((tmp_path / "ev2.json").read_text())
+    assert ev2["env_kwargs"]["approach_slowdown"] == 2.0
+    assert ev2["episodes"][0]["length"] > json.loads((tmp_path / "ev.json").read_text())["episodes"][0]["length"]
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "run"), "--episodes", "1", "--override", '{"approach_slowdown": -1.0}']) == 2
+    assert "approach_slowdown" in capsys.readouterr().err
     assert main(["train-visual", "--dataset", str(tmp_path / "d"), "--steps", "2", "--out", str(tmp_path / "run")]) == 2
 
 

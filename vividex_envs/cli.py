@@ -344,7 +344,7 @@ def _evaluate_suite(a: argparse.Namespace) -> int:
         raise ValueError("--sources / --trajectories choose the sequences: drop --trajectory / --object")
     cases = suite_cases(a.policy, sources=a.sources, trajectories=a.trajectories, env_kwargs=a.env_kwargs)
     res = evaluate_lerobot_suite(a.policy, cases, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir,
-                                 mode=a.mode, stage=a.stage, out=a.out)
+                                 mode=a.mode, stage=a.stage, out=a.out, env_overrides=a.override)
     print(suite_markdown(res))
     if res.get("written"):
         print("wrote " + ", ".join(res["written"]))

@@ -153,4 +153,5 @@ def evaluate_command(a: argparse.Namespace) -> dict[str, Any]:
     if a.stochastic:
         raise ValueError("--stochastic applies to PPO policies; a LeRobot policy samples as it was trained")
     return evaluate_lerobot(a.policy, episodes=a.episodes, seed=a.seed, data_dir=a.data_dir, env_kwargs=a.env_kwargs,
-                            mode=a.mode, stage=a.stage, trajectory=a.trajectory, object=a.object, out=a.out)
+                            mode=a.mode, stage=a.stage, trajectory=a.trajectory, object=a.object, out=a.out,
+                            env_overrides=getattr(a, "override", None))

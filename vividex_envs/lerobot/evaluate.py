@@ -100,10 +100,13 @@ def evaluate_lerobot(
     out: str | os.PathLike | None = None,
     device: str = "cpu",
     loaded: tuple | None = None,
+    env_overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a LeRobot checkpoint; the result has the layout of ``rl.evaluate.evaluate``.
 
-    ``loaded``: ``load_lerobot_policy(checkpoint)``'s result, when the caller already has it."""
+    ``loaded``: ``load_lerobot_policy(checkpoint)``'s result, when the caller already has it.
+    ``env_overrides``: gym.make keyword arguments merged over the env kwargs chosen (the
+    checkpoint's, or ``env_kwargs``), e.g. ``{"object_servo": None}`` (``vividex evaluate --override``)."""
     import gymnasium as gym
 
     import vividex_envs  # noqa: F401
@@ -115,6 +118,7 @@ def evaluate_lerobot(
     d = resolve_checkpoint(checkpoint)
     policy, pre, post, side = loaded if loaded is not None else load_lerobot_policy(d, device)
     kw = _strip(side.get("env_kwargs", {}) if env_kwargs is None else env_kwargs)
+    kw.update(_strip(env_overrides or {}))
     if trajectory is not None:
         kw["trajectory"] = os.fspath(trajectory)
         if object is None:
@@ -213,8 +217,10 @@ def evaluate_lerobot_suite(
     *,
     out: str | os.PathLike | None = None,
     device: str = "cpu",
+    env_overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """``evaluate_lerobot`` on each ``(label, env kwargs)`` case (``suite_cases``), ``episodes`` each.
+    """``evaluate_lerobot`` on each ``(label, env kwargs)`` case (``suite_cases``), ``episodes`` each,
+    with ``env_overrides`` merged over every case's kwargs.
 
     With ``out``: ``OUT/<label>.{md,csv,json}`` per case and ``OUT/summary.{md,json}``, a table with
     one row per case (object, SR10, SR5, SR3, E_o, E_h) and the mean over the cases.
@@ -227,7 +233,7 @@ def evaluate_lerobot_suite(
     for label, kw in cases:
         r = evaluate_lerobot(checkpoint, episodes=episodes, seed=seed, data_dir=data_dir, env_kwargs=_strip(kw),
                              mode=mode, stage=stage, out=None if out is None else Path(out) / label, device=device,
-                             loaded=loaded)
+                             loaded=loaded, env_overrides=env_overrides)
         m = r["mean"]
         rows.append({"case": label, "object": r["object"], **{k: m.get(k) for k in _SUITE_COLS}})
         print(f"vividex evaluate: {label}: SR10 {m.get('SR10'):.2f} SR3 {m.get('SR3'):.2f}", file=sys.stderr)
