@@ -271,6 +271,44 @@ def test_video_is_the_render_of_each_frame_and_policies_do_not_read_it(tmp_path)
     assert set(policy.config.input_features) == {"observation.state", "observation.point_cloud"}
 
 
+def test_fold_servo_records_the_servo_free_actions_and_the_student_env(tmp_path, data_dir):
+    """`fold_servo`: the served can replay's actions are recorded as the servo-free env's (the
+    slides' servo share folded in); the student's env (journal, checkpoint) has no object servo,
+    and the recorded actions replayed in it end where the served episode ends."""
+    import gymnasium as gym
+
+    seq = "ycb-005_tomato_soup_can-20200709-subject-01-20200709_142853"
+    kw = dict(trajectory=seq, action_mode="residual",
+              residual_scale=0.3, grasp_squeeze=1.0, hand_init="reference", sim={"timestep": 0.005, "substeps": 5},
+              tail_ease_steps=8, fit_root_in_range=True, approach_slowdown=3.0, approach_open=0.35,
+              object_servo=[4.0, 0.36])
+    s = lrd.collect(["reference"], root=tmp_path / "d", repo_id="local/fold", episodes=1, keep="all", seed=0,
+                    point_cloud={"num_points": 64, "frame": "target"}, env_kwargs=kw, data_dir=data_dir,
+                    fold_servo=True)
+    src = s["sources"][0]
+    assert src["env_kwargs"]["object_servo"] == [4.0, 0.36] and src["student_env_kwargs"]["object_servo"] is None
+    ds = LeRobotDataset("local/fold", root=tmp_path / "d")
+    actions = np.stack([ds[i]["action"].numpy() for i in range(ds.num_frames)])
+    assert np.abs(actions[:, :3]).max() > 0.1 and np.all(actions[:, 3:] == 0.0)
+
+    def final_distance(env_kwargs, acts):
+        env = gym.make("ViViDex-Relocate-v0", **env_kwargs, data_dir=data_dir, mode="test", stage=2)
+        env.reset(seed=0)
+        for a in acts:
+            env.step(a)
+        return env.unwrapped.metrics()["final_goal_distance"]
+
+    served = final_distance(src["env_kwargs"], np.zeros_like(actions))
+    assert served < 0.03 and abs(final_distance(src["student_env_kwargs"], actions) - served) < 2e-3
+    # The student's checkpoint runs in the servo-free env.
+    train_visual(tmp_path / "d", tmp_path / "run", policy_type="vividex_pointnet_bc", steps=1, batch_size=4, log_every=1)
+    side = json.loads((tmp_path / "run" / "checkpoints" / "last" / "pretrained_model" / "vividex.json").read_text())
+    assert side["env_kwargs"]["object_servo"] is None and side["sources"][0]["env_kwargs"]["object_servo"] is None
+    # A resume keeps the setting.
+    with pytest.raises(ValueError, match="fold_servo"):
+        lrd.collect([], root=tmp_path / "d", repo_id="local/fold", episodes=2, keep="all", seed=0, data_dir=data_dir)
+
+
 def test_push_to_hub_goes_up_to_the_upload(small_dataset, monkeypatch):
     """push_dataset drives LeRobot's push_to_hub up to the upload call (the network is cut there)."""
     import huggingface_hub

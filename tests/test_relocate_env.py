@@ -367,6 +367,42 @@ def test_object_servo_brings_the_replayed_can_to_the_goal_and_rejects_bad_values
         real_env(data_dir, "005_tomato_soup_can", object_servo=(4.0, 0.36))
 
 
+def test_applied_action_replays_the_served_episode_without_the_servo(data_dir):
+    """`applied_action()` folds the object servo's share into the root slides' residuals: replayed
+    open loop in the same env without `object_servo`, the served zero-residual replay of the can
+    is reproduced, and it ends at the goal as the served one does (`vividex collect --fold-servo`:
+    a student that needs no object state, docs/lerobot.md)."""
+    kw = dict(mode="test", stage=2, action_mode="residual", residual_scale=0.3, grasp_squeeze=1.0,
+              hand_init="reference", sim={"timestep": 0.005, "substeps": 5}, tail_ease_steps=8,
+              fit_root_in_range=True, approach_slowdown=3.0, approach_open=0.35, reward={"gate_hand_term": False})
+
+    def run(servo, actions=None):
+        env = real_env(data_dir, "005_tomato_soup_can", **kw, object_servo=servo)
+        env.reset(seed=0)
+        assert env.unwrapped.applied_action().shape == (0,)
+        applied, qpos, t = [], [], 0
+        while True:
+            a = np.zeros(30, np.float32) if actions is None else actions[t]
+            _, _, te, tr, info = env.step(a)
+            applied.append(env.unwrapped.applied_action())
+            qpos.append(np.asarray(env.unwrapped._task.qpos()))
+            t += 1
+            if te or tr:
+                goal = np.asarray(env.unwrapped.episode_reference()["goal"])
+                return np.array(applied), np.array(qpos), np.linalg.norm(np.asarray(info["object_pos"]) - goal)
+
+    applied, q_served, d_served = run((4.0, 0.36))
+    # The servo acted on the three root slides only, each share within the residual bound.
+    assert np.abs(applied[:, :3]).max() > 0.1 and np.abs(applied[:, :3]).max() <= 1.0 + 1e-9
+    np.testing.assert_array_equal(applied[:, 3:], 0.0)
+    _, q_replayed, d_replayed = run(None, applied.astype(np.float64))
+    np.testing.assert_allclose(q_replayed, q_served, atol=1e-6)
+    assert d_served < 0.03 and abs(d_replayed - d_served) < 1e-4
+    # Without the servo the action is passed through as given.
+    plain, _, _ = run(None, np.full((len(applied), 30), 0.5))
+    np.testing.assert_array_equal(plain, 0.5)
+
+
 def test_object_servo_integral_removes_the_held_sugar_box_sag_and_rejects_bad_values(data_dir):
     """With the proportional servo the replayed sugar box (palm pressed in as `vividex grasp-search`
     found) is carried but ends 1.4-1.8 cm below the goal: the slides give way under its weight.

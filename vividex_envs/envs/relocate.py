@@ -584,6 +584,13 @@ class RelocateEnv(gym.Env):
         """Actions (horizon, 30 Adroit / 22 Allegro) that replay this episode's augmented reference in the current action mode."""
         return self._task.reference_actions()
 
+    def applied_action(self) -> np.ndarray:
+        """The last step's action as this env without ``object_servo`` would need it to set the same
+        servo targets: the servo's shares folded into the root slides' residuals (unclipped: up to 2
+        in size), the rest clipped to [-1, 1]; without the servo, the action as given. Empty before
+        the first step. ``vividex collect --fold-servo`` records it."""
+        return self._task.applied_action()
+
     def episode_reference(self) -> dict[str, Any]:
         """The episode's augmented manipulation reference (object poses, qpos) and goal."""
         return self._task.episode_reference()

@@ -52,6 +52,9 @@ def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
                    help="also store the env's RGB render of each frame as observation.images.scene (H.264 mp4)")
     c.add_argument("--video-size", type=positive_int, nargs=2, default=None, metavar=("WIDTH", "HEIGHT"),
                    help="with --video: frame size (default 256 256)")
+    c.add_argument("--fold-servo", action="store_true",
+                   help="record the actions of the env without object_servo (the servo's share folded into the "
+                        "root slides' residuals): the student then runs without the object's state")
     c.add_argument("--push-to-hub", action="store_true", help="upload the dataset at the end")
     c.add_argument("--private", action="store_true", help="with --push-to-hub: a private repository")
     c.add_argument("--quiet", action="store_true", help="no per-episode lines")
@@ -101,7 +104,7 @@ def _cmd_collect(a: argparse.Namespace) -> int:
     video = ({"width": a.video_size[0], "height": a.video_size[1]} if a.video_size else True) if a.video else None
     s = collect(a.policy, root=a.root, point_cloud=pc, video=video, repo_id=a.repo_id, episodes=a.episodes, seed=a.seed,
                 max_attempts=a.max_attempts, keep=a.keep, success_metric=a.success_metric, data_dir=a.data_dir,
-                env_kwargs=a.env_kwargs, push_to_hub=a.push_to_hub, private=a.private,
+                env_kwargs=a.env_kwargs, fold_servo=a.fold_servo, push_to_hub=a.push_to_hub, private=a.private,
                 progress=None if a.quiet else (lambda m: print(m, file=sys.stderr)))
     for src in s["sources"]:
         print(f"{src['object'] or src['policy']}: kept {src['kept']} of {src['attempts']} attempts")

@@ -15,7 +15,9 @@ key                           dtype/shape    value
 ``observation.state``         f32 (D,)       robot proprioception: ``agent_pos`` of the point-cloud obs
                                              modes, else hand joint positions then velocities (60)
 ``observation.point_cloud``   f32 (N, C)     the env's ``point_cloud`` (only with a point-cloud obs mode)
-``action``                    f32 (30,)      the action applied (clipped to [-1, 1])
+``action``                    f32 (30,)      the action applied (clipped to [-1, 1]); with
+                                             ``fold_servo``, the action of the env without the
+                                             object servo that sets the same servo targets
 ``next.reward``               f32 (1,)       reward of that step
 ``next.done``                 bool (1,)      last step of the episode
 ``task``                      string         e.g. ``"relocate the tomato soup can to the goal"``
@@ -35,6 +37,13 @@ same root resumes: attempt counters and seeds continue from the journal.
 
 Determinism: attempt ``k`` of a policy is reset with seed ``seed + k``; the same arguments give the
 same dataset.
+
+The object servo. A teacher trained with the task option ``object_servo`` (Adroit) has a feedback
+of the object's position inside its env's controller: a student evaluated in that env reads the
+object's state through it. ``fold_servo=True`` records instead the action that sets the same servo
+targets without the servo (``TaskEnv.applied_action``: the servo's share folded into the root
+slides' residuals, clipped to [-1, 1]), and each source's ``student_env_kwargs`` (its env with
+``object_servo`` None) is the env a student of the dataset is trained for and evaluated in.
 """
 
 from __future__ import annotations
@@ -213,10 +222,19 @@ class _Source:
     task: str = ""
     object_id: str = ""
     model: Any = None
+    fold_servo: bool = False
+
+    def student_env_kwargs(self) -> dict[str, Any]:
+        """The env the recorded actions act in: the rollout env, without its object servo when
+        the servo is folded into the actions."""
+        if self.fold_servo and self.env_kwargs.get("object_servo") is not None:
+            return {**self.env_kwargs, "object_servo": None}
+        return dict(self.env_kwargs)
 
     def as_json(self) -> dict[str, Any]:
         return {"policy": self.policy, "env_kwargs": self.env_kwargs, "attempts": self.attempts,
-                "kept": self.kept, "task": self.task, "object": self.object_id}
+                "kept": self.kept, "task": self.task, "object": self.object_id,
+                "student_env_kwargs": self.student_env_kwargs()}
 
 
 def _source_for(policy: str, env_kwargs: dict[str, Any] | None) -> _Source:
@@ -294,6 +312,8 @@ def _rollout(env, source: _Source, seed: int, obs_has_cloud: bool,
         if video is not None:
             frame[VIDEO_KEY] = env.unwrapped.render_rgb(video["width"], video["height"], video["camera"])
         obs, r, terminated, truncated, info = env.step(a)
+        if source.fold_servo:
+            frame["action"] = np.clip(env.unwrapped.applied_action(), -1.0, 1.0).astype(np.float32)
         frame["next.reward"] = np.array([r], dtype=np.float32)
         frame["next.done"] = np.array([bool(terminated or truncated)])
         frames.append(frame)
@@ -319,6 +339,7 @@ def collect(
     stage: int = 2,
     point_cloud: dict[str, Any] | None | bool = True,
     video: bool | dict[str, Any] | None = None,
+    fold_servo: bool = False,
     push_to_hub: bool = False,
     private: bool = False,
     progress: Callable[[str], None] | None = None,
@@ -350,6 +371,9 @@ def collect(
             ``height``, ``camera`` (a camera name or dict, as for ``render_rgb``), or None / False
             (default: none; on a resume, the dataset's own setting). Adds ``observation.images.scene``,
             the RGB render of each frame, encoded as H.264 mp4 by LeRobot's writer.
+        fold_servo: record the actions of the env without ``object_servo`` (module docstring, "The
+            object servo"); a student of the dataset then runs without the object's state. No
+            effect on a source without the servo. A resume keeps the dataset's setting.
         push_to_hub: upload the dataset at the end (``LeRobotDataset.push_to_hub``).
 
     Returns:
@@ -386,8 +410,10 @@ def collect(
         if journal["repo_id"] != repo_id:
             raise ValueError(f"{root} holds repo_id {journal['repo_id']!r}, not {repo_id!r}")
         stored = [s["policy"] for s in journal["sources"]]
-        sources = [_Source(s["policy"], s["env_kwargs"], s["attempts"], s["kept"], s["task"], s["object"])
-                   for s in journal["sources"]]
+        settings = journal["settings"]
+        settings.setdefault("fold_servo", False)  # journals before the option
+        sources = [_Source(s["policy"], s["env_kwargs"], s["attempts"], s["kept"], s["task"], s["object"],
+                           fold_servo=settings["fold_servo"]) for s in journal["sources"]]
         given = [_source_for(p, env_kwargs).policy for p in policies or []]
         if given and given[:len(stored)] != stored:
             raise ValueError(f"{root} was collected from {stored}; resume with the same policies (or none), "
@@ -397,8 +423,10 @@ def collect(
             first = journal["sources"][0]["env_kwargs"] if journal["sources"] else {}
             vision = {k: first[k] for k in ("obs_mode", "point_cloud") if k in first}
             sources += [_source_for(p, {**vision, **(env_kwargs or {})}) for p in policies[len(stored):]]
-        settings = journal["settings"]
-        for k, v in (("seed", seed), ("keep", keep), ("success_metric", success_metric), ("stage", stage)):
+            for src in sources:
+                src.fold_servo = settings["fold_servo"]
+        for k, v in (("seed", seed), ("keep", keep), ("success_metric", success_metric), ("stage", stage),
+                     ("fold_servo", bool(fold_servo))):
             if settings[k] != v:
                 raise ValueError(f"{root} was collected with {k}={settings[k]!r}; got {k}={v!r}")
         settings.setdefault("video", None)  # journals before the video option
@@ -411,8 +439,10 @@ def collect(
         if point_cloud is not False and point_cloud is not None:
             vision = {"obs_mode": "state+pointcloud", "point_cloud": None if point_cloud is True else dict(point_cloud)}
         sources = [_source_for(p, {**vision, **(env_kwargs or {})}) for p in policies]
+        for src in sources:
+            src.fold_servo = bool(fold_servo)
         settings = {"seed": int(seed), "keep": keep, "success_metric": success_metric, "stage": int(stage),
-                    "video": requested_video}
+                    "video": requested_video, "fold_servo": bool(fold_servo)}
         journal = {"format": _JOURNAL_FORMAT, "repo_id": repo_id, "settings": settings, "sources": [],
                    "episodes": 0, "frames": 0, "files": [], "features": None, "fps": None}
     resumed = journal["episodes"] > 0

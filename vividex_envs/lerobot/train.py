@@ -221,7 +221,8 @@ def save_checkpoint(out: Path, step: int, policy, pre, post, journal: dict, root
     policy.save_pretrained(d)
     pre.save_pretrained(d)
     post.save_pretrained(d)
-    sources = journal.get("sources", [])
+    # The env each source's actions act in: without the object servo for a fold_servo dataset.
+    sources = [{**s, "env_kwargs": s.get("student_env_kwargs", s["env_kwargs"])} for s in journal.get("sources", [])]
     side = {"format": "vividex-visual-policy/1", "dataset_root": str(root), "repo_id": repo_id,
             "env_kwargs": sources[0]["env_kwargs"] if sources else {},
             "sources": [{"policy": s["policy"], "object": s.get("object"), "env_kwargs": s["env_kwargs"]} for s in sources],

@@ -537,6 +537,13 @@ impl TaskEnv {
         metrics_dict(py, &self.task)
     }
 
+    /// The last step's action as the same env without `object_servo` would need it to set the
+    /// same servo targets (the servo's shares folded into the root slides' residuals, unclipped;
+    /// the action as given without the servo). Empty before the first step.
+    fn applied_action<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.task.applied_action())
+    }
+
     /// Robot joint positions.
     fn qpos<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_vec(py, self.task.scene.qpos())

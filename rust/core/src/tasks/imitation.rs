@@ -323,6 +323,9 @@ struct EpisodeState {
     /// First episode step whose servo targets carry `grasp_squeeze` (p - 1 with the pre-grasp's
     /// p steps; later with [`TaskConfig::grasp_squeeze_at_lift`]).
     squeeze_from: usize,
+    /// The last step's action as the same env without the object servo would need it
+    /// ([`ImitationTask::applied_action`]; empty before the first step).
+    applied_action: Vec<f64>,
 }
 
 /// Cached body indices of the robot's hand.
@@ -834,6 +837,31 @@ impl ImitationTask {
         }
     }
 
+    /// Rewrites the root slides' entries of `state.applied_action` as the residuals that give the
+    /// servo targets `ctrl` without the servo: `(ctrl - reference) / (bound half range)`, not
+    /// clipped (up to 2 in size: a residual and a servo share, each within the bound); the other
+    /// entries are the action clipped to [-1, 1], as the env applies it.
+    fn fold_servo_into_action(&mut self, ctrl: &[f64], reference: &[f64]) {
+        let mut applied = std::mem::take(&mut self.state.applied_action);
+        for (i, a) in applied.iter_mut().enumerate() {
+            *a = a.clamp(-1.0, 1.0);
+            if self.root_slides.iter().any(|&(j, _)| j == i) {
+                let (lo, hi) = self.scene.robot.actuators[i].ctrlrange;
+                *a = (ctrl[i] - reference[i]) / (self.residual_bound(i) * 0.5 * (hi - lo));
+            }
+        }
+        self.state.applied_action = applied;
+    }
+
+    /// The last step's action as the same env without the object servo would need it to set the
+    /// same servo targets: with [`TaskConfig::object_servo`], the servo's shares folded into the
+    /// root slides' residuals (unclipped) and the rest clipped to [-1, 1]; without it, the action
+    /// as given. A student trained on these actions (`vividex collect --fold-servo`) runs without
+    /// the servo, so without the object's state. Empty before the first step.
+    pub fn applied_action(&self) -> &[f64] {
+        &self.state.applied_action
+    }
+
     /// (actuator index, world direction of a unit displacement) of the Adroit root slides ARTx,
     /// ARTy, ARTz, from the palm's motion in the forward kinematics (the slides come before any
     /// hinge, so the directions are fixed: world -x, +z, +y).
@@ -891,8 +919,10 @@ impl ImitationTask {
             _ => self.reference_ctrl(self.state.t),
         };
         let mut ctrl = self.ctrl_for_action(action, &reference)?;
+        self.state.applied_action = action.to_vec();
         if let Some(servo) = self.config.object_servo {
             self.apply_object_servo(servo, &mut ctrl);
+            self.fold_servo_into_action(&ctrl, &reference);
         }
         let velocity = self.ctrl_velocity_for(&ctrl, &reference);
         self.scene.set_ctrl_with_velocity(&ctrl, &velocity)?;
