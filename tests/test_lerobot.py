@@ -304,7 +304,7 @@ def test_fold_servo_records_the_servo_free_actions_and_the_student_env(tmp_path,
     train_visual(tmp_path / "d", tmp_path / "run", policy_type="vividex_pointnet_bc", steps=1, batch_size=4, log_every=1)
     side = json.loads((tmp_path / "run" / "checkpoints" / "last" / "pretrained_model" / "vividex.json").read_text())
     assert side["env_kwargs"]["object_servo"] is None and side["sources"][0]["env_kwargs"]["object_servo"] is None
-    # A resume keeps the setting.
+    # A resume must repeat the setting.
     with pytest.raises(ValueError, match="fold_servo"):
         lrd.collect([], root=tmp_path / "d", repo_id="local/fold", episodes=2, keep="all", seed=0, data_dir=data_dir)
 

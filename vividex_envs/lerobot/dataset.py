@@ -373,7 +373,8 @@ def collect(
             the RGB render of each frame, encoded as H.264 mp4 by LeRobot's writer.
         fold_servo: record the actions of the env without ``object_servo`` (module docstring, "The
             object servo"); a student of the dataset then runs without the object's state. No
-            effect on a source without the servo. A resume keeps the dataset's setting.
+            effect on a source without the servo. A resume must give the dataset's setting (another
+            one is refused, as for ``seed``).
         push_to_hub: upload the dataset at the end (``LeRobotDataset.push_to_hub``).
 
     Returns:
