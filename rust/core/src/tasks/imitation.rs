@@ -919,7 +919,9 @@ impl ImitationTask {
             _ => self.reference_ctrl(self.state.t),
         };
         let mut ctrl = self.ctrl_for_action(action, &reference)?;
-        self.state.applied_action = action.to_vec();
+        // Reuses the buffer: no allocation per step after the first.
+        self.state.applied_action.clear();
+        self.state.applied_action.extend_from_slice(action);
         if let Some(servo) = self.config.object_servo {
             self.apply_object_servo(servo, &mut ctrl);
             self.fold_servo_into_action(&ctrl, &reference);
