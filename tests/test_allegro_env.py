@@ -249,6 +249,61 @@ def test_approach_slowdown_lets_the_arm_follow_the_fast_approach(data_dir):
         _vividex.TaskEnv(data_dir=str(data_dir), hand="allegro", action_mode="twist", task_options={"approach_slowdown": 0.9})
 
 
+def _palm_positions(data_dir, frames):
+    """World palm position (m) of the UR5 + Allegro at each joint vector of ``frames``."""
+    sim = _vividex.Simulator(data_dir=str(data_dir), hand="allegro")
+    out = []
+    for q in frames:
+        sim.set_qpos(np.asarray(q, dtype=float))
+        out.append(np.asarray(sim.body_pose(sim.palm_body)[0]))
+    return np.array(out)
+
+
+def test_grasp_palm_offset_moves_the_arm_ik_palm_targets(data_dir):
+    """With the UR5 + Allegro, ``grasp_palm_offset`` moves the palm pose the per-reset arm IK
+    solves: not at all at the first pre-grasp frame, linearly more over the approach, by the
+    whole offset at the grasp frame and over every manipulation frame. It is in the episode's
+    frame: at stage 0 (no yaw) the palm moves by the offset itself, at stage 2 by the offset
+    turned with the object's random yaw. The hand points the rewards compare with do not move."""
+    offset = np.array([-0.03, 0.02, 0.01])
+    kw = dict(object="mug", mode="test", action_mode="relative", hand_init="reference")
+    for stage, seed in ((0, 0), (2, 3)):
+        refs = {}
+        for name, extra in (("none", {}), ("offset", {"grasp_palm_offset": tuple(offset)})):
+            env = allegro(data_dir, stage=stage, **kw, **extra).unwrapped
+            env.reset(seed=seed)
+            refs[name] = env.episode_reference()
+        pre = {k: _palm_positions(data_dir, r["pre_qpos"]) for k, r in refs.items()}
+        man = {k: _palm_positions(data_dir, r["qpos"]) for k, r in refs.items()}
+        np.testing.assert_allclose(refs["offset"]["pre_jpos"], refs["none"]["pre_jpos"])
+        np.testing.assert_allclose(refs["offset"]["jpos"], refs["none"]["jpos"])
+        shift = man["offset"] - man["none"]
+        q0, q2 = (np.asarray(refs["none"]["object_quat"][0]), None)
+        if stage == 0:
+            expected = offset
+        else:
+            # The episode's yaw: the object's start orientation at stage 2 against stage 0.
+            env0 = allegro(data_dir, stage=0, **kw).unwrapped
+            env0.reset(seed=seed)
+            w0, x0, y0, z0 = env0.episode_reference()["object_quat"][0]
+            w2, x2, y2, z2 = q0
+            yaw = 2 * np.arctan2(z2, w2) - 2 * np.arctan2(z0, w0)  # both turn about world z only
+            c, s = np.cos(yaw), np.sin(yaw)
+            expected = np.array([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1], offset[2]])
+            assert abs(yaw) > np.radians(1.0), yaw  # the stage 2 case does turn the offset
+        np.testing.assert_allclose(shift, np.broadcast_to(expected, shift.shape), atol=3e-3)
+        n = len(pre["none"])
+        ramp = np.arange(n) / (n - 1)
+        np.testing.assert_allclose(pre["offset"] - pre["none"], ramp[:, None] * expected, atol=3e-3)
+        np.testing.assert_allclose(pre["offset"][0], pre["none"][0], atol=1e-6)
+    for bad in ((0.5, 0.0, 0.0), (0.0, float("nan"), 0.0), (0.1, 0.1)):
+        with pytest.raises(ValueError, match="grasp_palm_offset"):
+            allegro(data_dir, grasp_palm_offset=bad)
+    with pytest.raises(ValueError, match="grasp_palm_offset"):
+        _vividex.TaskEnv(data_dir=str(data_dir), hand="allegro", action_mode="twist",
+                         task_options={"grasp_palm_offset": [0.0, 0.0, 0.41]})
+
+
 NEAR_SINGULAR_CLAMP = "ycb-052_extra_large_clamp-20200820-subject-03-20200820_144829"
 
 

@@ -66,3 +66,34 @@ def test_slide_axes_match_the_palms_motion_in_the_forward_kinematics(data_dir):
         expected = np.zeros(3)
         expected[axis] = sign
         np.testing.assert_allclose(palm[k + 1] - palm[0], expected, atol=0.01, err_msg=name)
+
+
+HANDLE_MUG = "ycb-025_mug-20200820-subject-03-20200820_143304"
+#: The Allegro recipe of the mug -143304 (docs/allegro.md, "Session 34"): the Protocol #1 mug
+#: teacher's kwargs with the slowed approach of session 14 and the pre-grasp window of session 12.
+ALLEGRO_RECIPE = {"hand": "allegro", "action_mode": "relative", "residual_scale": 0.3, "residual_finger_scale": 0.75,
+                  "grasp_squeeze": 0.0, "hand_init": "reference", "sim": {"timestep": 0.005, "substeps": 10},
+                  "reward": {"variant": "sapien", "use_pregrasp_hand_reward": False}, "tail_ease_steps": 8,
+                  "approach_open": 0.35, "approach_slowdown": 4.0, "pregrasp_window": 10, "arm_ik_max_step": 0.157}
+
+
+def test_grasp_search_moves_the_allegro_palm_off_the_mugs_handle(data_dir, tmp_path):
+    """The human holds the mug -143304 by its handle; the Allegro's replayed pinch on the handle
+    throws or drops the mug. With the UR5 + Allegro the search moves the arm IK's palm targets
+    (grid of +-ALLEGRO_PALM_REACH per axis) and finds an offset towards the mug's body under
+    which the replay lifts and carries it; without one it does not."""
+    from vividex_envs.rl.grasp_search import ALLEGRO_PALM_REACH
+
+    out = tmp_path / "grasp.json"
+    code = main(["grasp-search", "--trajectory", HANDLE_MUG, "--env-kwargs", json.dumps(ALLEGRO_RECIPE),
+                 "--data-dir", str(data_dir), "--grid", "3", "--seeds", "4", "--refine", "2", "--refine-seeds", "6",
+                 "--out", str(out)])
+    assert code == 0
+    res = json.loads(out.read_text())
+    assert res["bounds"] == pytest.approx([ALLEGRO_PALM_REACH] * 3)
+    plain = next(r for r in res["refine"] if r["grasp_palm_offset"] is None)
+    best = res["best"]
+    assert plain["SR10"] <= 0.2, plain
+    assert best["grasp_palm_offset"] is not None and best["SR10"] >= 0.5 and best["max_lift"] > 0.08, best
+    # Towards the body: the palm sits on the handle's side (+x, -y of the mug's centre).
+    assert best["grasp_palm_offset"][0] < 0 and best["grasp_palm_offset"][1] > 0

@@ -466,7 +466,7 @@ def test_grasp_palm_offset_makes_the_replayed_mug_lift_and_rejects_bad_values(da
     for bad in ((0.1, 0.0), (0.0, 0.5, 0.0), (0.0, float("inf"), 0.0), "up"):
         with pytest.raises(ValueError, match="grasp_palm_offset"):
             real_env(data_dir, "025_mug", action_mode="residual", grasp_palm_offset=bad)
-    with pytest.raises(ValueError, match="grasp_palm_offset needs hand 'adroit' with action_mode 'residual'"):
+    with pytest.raises(ValueError, match="grasp_palm_offset with hand 'adroit' needs action_mode 'residual'"):
         real_env(data_dir, "025_mug", grasp_palm_offset=(0.0, 0.1, 0.0))
 
 

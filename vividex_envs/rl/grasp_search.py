@@ -6,11 +6,14 @@ down its side as the hand rises), PPO starts from episodes that never lift, and 
 gives it nothing to follow. This search looks for a constant world-frame displacement of the
 palm over the manipulation phase (the env's task option ``grasp_palm_offset``, added to the root
 slides' reference targets from the end of the pre-grasp on) under which the replay itself lifts
-and carries the object. It replays stage 2, test-mode episodes with zero actions:
+and carries the object. With the UR5 + Allegro (``hand="allegro"``) the same option moves the
+palm targets of the per-reset arm IK instead, ramped in over the approach; the human's handle
+grasp of the mug ``-143304`` throws it there. It replays stage 2, test-mode episodes with zero
+actions:
 
 | Step | Candidates | Seeds per candidate | Kept |
 |---|---|---|---|
-| grid | ``grid`` ** 3 offsets: fractions in [-1, 1] of each slide's residual bound along its world axis (x: ARTx, y: ARTz, z: ARTy), for each ``grasp_squeeze`` in ``squeezes`` | ``seeds`` | the ``refine`` best |
+| grid | ``grid`` ** 3 offsets: fractions in [-1, 1] of each slide's residual bound along its world axis (x: ARTx, y: ARTz, z: ARTy; Allegro: of :data:`ALLEGRO_PALM_REACH`), for each ``grasp_squeeze`` in ``squeezes`` | ``seeds`` | the ``refine`` best |
 | refine | those, plus no offset | ``refine_seeds`` (other seeds) | the best |
 
 Candidates rank by mean SR10 + SR3 (the issue's two targets; SR10 alone prefers offsets that carry
@@ -42,7 +45,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-__all__ = ["grasp_search", "slide_bounds", "SEARCH_SEED", "SLIDE_AXES", "markdown_table"]
+__all__ = ["grasp_search", "slide_bounds", "search_bounds", "SEARCH_SEED", "SLIDE_AXES", "ALLEGRO_PALM_REACH",
+           "markdown_table"]
 
 #: First reset seed of the search's episodes (the refine step starts 10 000 further on).
 SEARCH_SEED = 500_000
@@ -50,6 +54,10 @@ SEARCH_SEED = 500_000
 #: (`root_slide_axes` in rust/core/src/tasks/imitation.rs; the slides come before every hinge).
 SLIDE_AXES = (("ARTx", 0, -1.0), ("ARTz", 1, 1.0), ("ARTy", 2, 1.0))
 _KEYS = ("SR10", "SR5", "SR3", "max_lift", "E_o", "pregrasp_success")
+#: UR5 + Allegro: the half width (m) of the searched offsets along each axis of the episode's
+#: frame (ours: the Allegro's fingertips reach about 10 cm from the palm, and the human's handle
+#: grasp of the mug `-143304` leaves its two far fingertips 10-12 cm from the mug's centre).
+ALLEGRO_PALM_REACH = 0.08
 
 
 def slide_bounds(env_kwargs: dict[str, Any], data_dir: str | os.PathLike | None) -> np.ndarray:
@@ -70,6 +78,15 @@ def slide_bounds(env_kwargs: dict[str, Any], data_dir: str | os.PathLike | None)
         lo, hi = limits[names.index(name)]
         out[axis] = scale * 0.5 * (hi - lo)
     return out
+
+
+def search_bounds(env_kwargs: dict[str, Any], data_dir: str | os.PathLike | None) -> np.ndarray:
+    """Half widths (m, x, y, z) of the offset grid: :func:`slide_bounds` for the Adroit hand,
+    :data:`ALLEGRO_PALM_REACH` on each axis for the UR5 + Allegro (whose offset moves the arm IK's
+    palm targets; any arm action mode)."""
+    if env_kwargs.get("hand", "adroit") == "allegro":
+        return np.full(3, ALLEGRO_PALM_REACH)
+    return slide_bounds(env_kwargs, data_dir)
 
 
 def _replay(env_kwargs: dict[str, Any], data_dir: Any, seeds: Iterable[int]) -> dict[str, float]:
@@ -100,10 +117,11 @@ def grasp_search(
 
     Args:
         env_kwargs: gym.make keyword arguments of the env PPO will train in (a preset's plus the
-            recipe's; minus data_dir / mode / stage). Must be the Adroit hand with residual actions.
+            recipe's; minus data_dir / mode / stage). The Adroit hand with residual actions, or
+            the UR5 + Allegro (``hand="allegro"``) in an arm action mode.
         data_dir: data directory (None: ``$VIVIDEX_DATA``, else built-in).
         grid: offsets per axis (odd, >= 3: the grid holds 0); fractions ``linspace(-1, 1, grid)``
-            of :func:`slide_bounds`.
+            of :func:`search_bounds`.
         seeds: episodes per grid candidate; refine: candidates re-run; refine_seeds: their episodes.
         squeezes: ``grasp_squeeze`` values to cross with the grid (None: the env kwargs' own).
         progress: print one line per squeeze and the refine step to stderr.
@@ -126,7 +144,7 @@ def grasp_search(
     squeezes = [float(kwargs.get("grasp_squeeze", 0.0))] if squeezes is None else [float(s) for s in squeezes]
     if not squeezes or any(not np.isfinite(s) or abs(s) > 2.0 for s in squeezes):
         raise ValueError(f"squeezes must be a non-empty list of numbers in [-2, 2] rad, got {squeezes!r}")
-    bounds = slide_bounds(kwargs, data_dir)
+    bounds = search_bounds(kwargs, data_dir)
     fractions = np.linspace(-1.0, 1.0, grid)
     t0 = time.perf_counter()
     grid_rows: list[dict[str, Any]] = []

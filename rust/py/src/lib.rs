@@ -179,7 +179,7 @@ fn make_spec(
     Ok(spec)
 }
 
-/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`, `approach_slowdown`; Allegro: `arm_ik_max_step`; Adroit: `fit_root_in_range`, `object_servo`, `grasp_palm_offset`; all: `grasp_squeeze_at_lift`); `None` values mean the default.
+/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`, `approach_slowdown`; Allegro: `arm_ik_max_step`; Adroit: `fit_root_in_range`, `object_servo`; all: `grasp_palm_offset`, `grasp_squeeze_at_lift`); `None` values mean the default.
 fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
     let mut o = TaskOptions::default();
     for (k, v) in d.iter() {

@@ -148,12 +148,21 @@ pub struct TaskConfig {
     /// Adroit with residual actions: feedback of the object's position error onto the root
     /// slides' servo targets once the object is lifted ([`ObjectServo`]); `None` = off (upstream).
     pub object_servo: Option<ObjectServo>,
-    /// Adroit with residual actions: a constant world-frame displacement (m) of the palm added to
-    /// the root slides' reference targets from the end of the pre-grasp on (the base of the
-    /// residual actions, so `reference_actions()` includes it; rewards still compare with the
-    /// reference itself); `None` = off (upstream). Ours: the human's grasp, replayed, slides off
-    /// the mug; the palm 12 cm further along world +y (towards the mug), 6 cm higher and 3.75 cm
-    /// along -x holds it (docs/results.md, "Session 28"). Found per sequence by `vividex grasp-search`.
+    /// A constant displacement (m) of the palm's reference targets for the grasp; `None` = off
+    /// (upstream). The rewards still compare with the reference itself.
+    /// * Adroit with residual actions: world frame, added to the root slides' reference targets
+    ///   from the end of the pre-grasp on (the base of the residual actions, so
+    ///   `reference_actions()` includes it). Ours: the human's grasp, replayed, slides off the mug;
+    ///   the palm 12 cm further along world +y (towards the mug), 6 cm higher and 3.75 cm along -x
+    ///   holds it (docs/results.md, "Session 28").
+    /// * UR5 + Allegro (arm action modes): in the frame of the episode's augmentation (it turns
+    ///   with the object's random yaw), added to the palm pose the per-reset arm IK solves
+    ///   ([`palm_form_to_arm`]): ramped in linearly over the pre-grasp window (0 at its first
+    ///   frame, the whole offset at the grasp frame), then whole over the manipulation frames.
+    ///   Ours: the human holds the mug `-143304` by its handle and the Allegro's two-finger pinch
+    ///   throws it (docs/allegro.md, "Session 14").
+    ///
+    /// Found per sequence by `vividex grasp-search`.
     pub grasp_palm_offset: Option<Vector3<f64>>,
     /// Where the hand starts an episode.
     pub hand_init: HandInit,
@@ -414,15 +423,24 @@ fn world_root() -> RootFrame {
 /// joints: damped least squares on the palm, warm-started frame to frame from `q_start`
 /// (pre-grasp window, then the manipulation frames). With `max_step`, every frame after the first
 /// keeps each arm joint within `max_step` rad of the previous frame's (`ik::solve_pose_within`).
-/// Returns the worst palm position error (m).
-fn palm_form_to_arm(robot: &Robot, palm: usize, q_start: &[f64], episode: &mut EpisodeReference, max_step: Option<f64>) -> f64 {
+/// With `offset` (world frame, m), the palm targets move by `offset` scaled by a ramp: from 0 at
+/// the first pre-grasp frame to 1 at the last, then 1 over the manipulation frames
+/// (`TaskConfig::grasp_palm_offset`). Returns the worst palm position error (m), measured against
+/// the moved targets.
+fn palm_form_to_arm(robot: &Robot, palm: usize, q_start: &[f64], episode: &mut EpisodeReference, max_step: Option<f64>, offset: Option<Vector3<f64>>) -> f64 {
     let mut q = q_start.to_vec();
     let mut worst = 0.0f64;
     let arm = ur5_allegro::ARM_DOF;
     let mut first = true;
-    for frames in [&mut episode.pre_qpos, &mut episode.qpos] {
-        for f in frames.iter_mut() {
-            let target = Isometry3::from_parts(Translation3::new(f[0], f[1], f[2]), euler_xyz_intrinsic(f[3], f[4], f[5]));
+    let n_pre = episode.pre_qpos.len();
+    for (part, frames) in [&mut episode.pre_qpos, &mut episode.qpos].into_iter().enumerate() {
+        for (i, f) in frames.iter_mut().enumerate() {
+            let ramp = if part == 1 || n_pre < 2 { 1.0 } else { i as f64 / (n_pre - 1) as f64 };
+            let shift = offset.map_or_else(Vector3::zeros, |o| o * ramp);
+            let target = Isometry3::from_parts(
+                Translation3::new(f[0] + shift.x, f[1] + shift.y, f[2] + shift.z),
+                euler_xyz_intrinsic(f[3], f[4], f[5]),
+            );
             q[arm..].copy_from_slice(&f[arm..]);
             let bound = if first { None } else { max_step };
             first = false;
@@ -478,8 +496,8 @@ impl ImitationTask {
             }
         }
         if let Some(offset) = config.grasp_palm_offset {
-            if config.hand != Hand::Adroit || !matches!(config.action_mode, ActionMode::Residual { .. }) {
-                return Err(VividexError::Value("grasp_palm_offset needs hand 'adroit' with action_mode 'residual' (it moves the root slides' reference targets)".into()));
+            if config.hand == Hand::Adroit && !matches!(config.action_mode, ActionMode::Residual { .. }) {
+                return Err(VividexError::Value("grasp_palm_offset with hand 'adroit' needs action_mode 'residual' (it moves the root slides' reference targets)".into()));
             }
             if let Some(v) = offset.iter().find(|v| !(v.is_finite() && v.abs() <= MAX_GRASP_PALM_OFFSET)) {
                 return Err(VividexError::Value(format!("grasp_palm_offset components must be finite and lie in [-{MAX_GRASP_PALM_OFFSET}, {MAX_GRASP_PALM_OFFSET}] m, got {v}")));
@@ -506,7 +524,7 @@ impl ImitationTask {
             root_fit: RootFit::default(),
             root_slides: Vec::new(),
         };
-        if task.config.object_servo.is_some() || task.config.grasp_palm_offset.is_some() {
+        if task.config.hand == Hand::Adroit && (task.config.object_servo.is_some() || task.config.grasp_palm_offset.is_some()) {
             task.root_slides = task.root_slide_axes();
         }
         task.reset(Some(seed));
@@ -566,7 +584,8 @@ impl ImitationTask {
             self.root_fit = fit_root_in_range(&self.scene.robot, &bodies, &mut self.episode).expect("the Adroit hand has the jpos bodies");
         }
         if self.config.hand == Hand::Allegro {
-            palm_form_to_arm(&self.scene.robot, self.hand.tracked[0], &rest, &mut self.episode, self.config.arm_ik_max_step);
+            let offset = self.config.grasp_palm_offset.map(|o| motion.rotation * o);
+            palm_form_to_arm(&self.scene.robot, self.hand.tracked[0], &rest, &mut self.episode, self.config.arm_ik_max_step, offset);
         }
 
         self.scene.restore(&self.initial);

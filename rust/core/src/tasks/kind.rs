@@ -48,8 +48,10 @@ pub struct TaskOptions {
     /// Adroit, residual actions: (gain, damping in s, integral gain in 1/s) of the object servo
     /// on the root slides' targets (`TaskConfig::object_servo`; None = off, upstream).
     pub object_servo: Option<(f64, f64, f64)>,
-    /// Adroit, residual actions: world-frame palm displacement (m) added to the root slides'
-    /// reference targets after the pre-grasp (`TaskConfig::grasp_palm_offset`; None = off, upstream).
+    /// Palm displacement (m) of the grasp (`TaskConfig::grasp_palm_offset`; None = off, upstream):
+    /// Adroit with residual actions, world frame, on the root slides' reference targets after the
+    /// pre-grasp; UR5 + Allegro, on the palm targets of the per-reset arm IK, ramped in over the
+    /// pre-grasp window.
     pub grasp_palm_offset: Option<[f64; 3]>,
     /// All hands: start `grasp_squeeze` at the reference's lift frame instead of at the end of the
     /// pre-grasp (`TaskConfig::grasp_squeeze_at_lift`; None = false, upstream's timing).
