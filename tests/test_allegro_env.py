@@ -278,7 +278,6 @@ def test_grasp_palm_offset_moves_the_arm_ik_palm_targets(data_dir):
         np.testing.assert_allclose(refs["offset"]["pre_jpos"], refs["none"]["pre_jpos"])
         np.testing.assert_allclose(refs["offset"]["jpos"], refs["none"]["jpos"])
         shift = man["offset"] - man["none"]
-        q0, q2 = (np.asarray(refs["none"]["object_quat"][0]), None)
         if stage == 0:
             expected = offset
         else:
@@ -286,7 +285,7 @@ def test_grasp_palm_offset_moves_the_arm_ik_palm_targets(data_dir):
             env0 = allegro(data_dir, stage=0, **kw).unwrapped
             env0.reset(seed=seed)
             w0, x0, y0, z0 = env0.episode_reference()["object_quat"][0]
-            w2, x2, y2, z2 = q0
+            w2, x2, y2, z2 = refs["none"]["object_quat"][0]
             yaw = 2 * np.arctan2(z2, w2) - 2 * np.arctan2(z0, w0)  # both turn about world z only
             c, s = np.cos(yaw), np.sin(yaw)
             expected = np.array([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1], offset[2]])
