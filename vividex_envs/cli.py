@@ -165,7 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser(
         "grasp-search", help="find a palm offset under which the zero-residual replay lifts the object",
         description="Replay the reference (zero residual actions) under a grid of grasp_palm_offset values (the "
-                    "palm moved along world x, y, z over the manipulation phase, within the policy's residual reach) "
+                    "palm moved along world x, y, z over the manipulation phase, within the policy's residual reach; "
+                    "with hand 'allegro' the arm IK's palm targets, ramped in over the approach, within 8 cm) "
                     "and grasp_squeeze values; refine the best on more seeds. Writes FILE.json (its env_kwargs: "
                     "the keyword arguments to add to train-state's --env-kwargs) and FILE.md.",
     )
