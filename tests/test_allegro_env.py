@@ -303,6 +303,44 @@ def test_grasp_palm_offset_moves_the_arm_ik_palm_targets(data_dir):
                          task_options={"grasp_palm_offset": [0.0, 0.0, 0.41]})
 
 
+def test_grasp_carry_offset_moves_the_carry_from_the_lift_frame_on(data_dir):
+    """``grasp_carry_offset`` changes the arm IK's palm offset over the carry only: the approach
+    and the manipulation frames up to the reference's lift frame (its object 1 cm above the first
+    manipulation frame's) keep ``grasp_palm_offset``; from there the offset goes linearly to the
+    carry offset over half of the frames left, and the last frames carry it whole. Without a
+    ``grasp_palm_offset`` the ramp starts from zero. Bad values, and the Adroit hand, fail naming
+    the option."""
+    grasp, carry = np.array([-0.03, 0.02, 0.0]), np.array([0.0, 0.04, 0.02])
+    kw = dict(object="mug", mode="test", action_mode="relative", hand_init="reference", stage=0)
+    refs = {}
+    for name, extra in (("grasp", {"grasp_palm_offset": tuple(grasp)}),
+                        ("carry", {"grasp_palm_offset": tuple(grasp), "grasp_carry_offset": tuple(carry)}),
+                        ("carry only", {"grasp_carry_offset": tuple(carry)}), ("none", {})):
+        env = allegro(data_dir, **kw, **extra).unwrapped
+        env.reset(seed=0)
+        refs[name] = env.episode_reference()
+    z = refs["none"]["object_pos"][:, 2]
+    lift = int(np.argmax(z >= z[0] + 0.01))
+    assert 0 < lift < len(z) - 4, (lift, len(z))
+    man = {k: _palm_positions(data_dir, r["qpos"]) for k, r in refs.items()}
+    np.testing.assert_allclose(_palm_positions(data_dir, refs["carry"]["pre_qpos"]),
+                               _palm_positions(data_dir, refs["grasp"]["pre_qpos"]), atol=1e-6)
+    n = len(z)
+    span = max(0.5 * (n - 1 - lift), 1.0)
+    share = np.clip((np.arange(n) - lift) / span, 0.0, 1.0)
+    for name, start in (("carry", grasp), ("carry only", np.zeros(3))):
+        expected = start + share[:, None] * (carry - start)
+        np.testing.assert_allclose(man[name] - man["none"], expected, atol=3e-3)
+    assert share[lift] == 0.0 and share[-1] == 1.0
+    np.testing.assert_allclose(refs["carry"]["jpos"], refs["none"]["jpos"])  # the rewards' hand points
+    for bad in ((0.5, 0.0, 0.0), (0.0, float("inf"), 0.0), (0.1,)):
+        with pytest.raises(ValueError, match="grasp_carry_offset"):
+            allegro(data_dir, grasp_carry_offset=bad)
+    with pytest.raises(ValueError, match="grasp_carry_offset needs hand 'allegro'"):
+        gym.make("ViViDex-Relocate-v0", data_dir=str(data_dir), object="mug", action_mode="residual",
+                 grasp_carry_offset=(0.0, 0.0, 0.01))
+
+
 NEAR_SINGULAR_CLAMP = "ycb-052_extra_large_clamp-20200820-subject-03-20200820_144829"
 
 

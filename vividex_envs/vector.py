@@ -56,13 +56,13 @@ def _row(obs: Any, i: int) -> Any:
 def _task_options(kwargs: dict[str, Any]) -> dict[str, Any] | None:
     """Pops the task options (pour: ``particle_count``, ``particle_radius``; all: ``tail_ease_steps``,
     ``approach_open``, ``pregrasp_window``, ``arm_ik_max_step``, ``approach_slowdown``,
-    ``fit_root_in_range``, ``object_servo``, ``grasp_palm_offset``, ``grasp_squeeze_at_lift``) from ``kwargs``."""
+    ``fit_root_in_range``, ``object_servo``, ``grasp_palm_offset``, ``grasp_squeeze_at_lift``, ``grasp_carry_offset``) from ``kwargs``."""
     opts = {k: kwargs.pop(k) for k in ("particle_count", "particle_radius") if k in kwargs}
     return with_common_task_options(opts or None, kwargs.pop("tail_ease_steps", 0), kwargs.pop("approach_open", 0.0),
                                     kwargs.pop("pregrasp_window", 0), kwargs.pop("arm_ik_max_step", 0.0),
                                     kwargs.pop("approach_slowdown", 1.0), kwargs.pop("fit_root_in_range", False),
                                     kwargs.pop("object_servo", None), kwargs.pop("grasp_palm_offset", None),
-                                    kwargs.pop("grasp_squeeze_at_lift", False))
+                                    kwargs.pop("grasp_squeeze_at_lift", False), kwargs.pop("grasp_carry_offset", None))
 
 
 class RelocateVectorEnv(VectorEnv):

@@ -92,7 +92,8 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
                              approach_open: Any = 0.0, pregrasp_window: Any = 0,
                              arm_ik_max_step: Any = 0.0, approach_slowdown: Any = 1.0,
                              fit_root_in_range: Any = False, object_servo: Any = None,
-                             grasp_palm_offset: Any = None, grasp_squeeze_at_lift: Any = False) -> dict[str, Any] | None:
+                             grasp_palm_offset: Any = None, grasp_squeeze_at_lift: Any = False,
+                             grasp_carry_offset: Any = None) -> dict[str, Any] | None:
     """``task_options`` with the options every task takes added: ``tail_ease_steps`` (checked: an
     int in [0, 30]), ``approach_open`` (checked: a number in [0, 1]), ``pregrasp_window``
     (checked: an int in [0, 80]), ``arm_ik_max_step`` (checked: a number >= 0, rad; the Rust
@@ -103,10 +104,12 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
     takes it only for the Adroit hand with residual actions, and only the relocate env and its
     vector env have it as a keyword) and ``grasp_palm_offset`` (checked: None or three finite
     numbers in [-0.4, 0.4] m; the Rust task takes it for the Adroit hand with residual actions and
-    for the UR5 + Allegro) and
+    for the UR5 + Allegro), ``grasp_carry_offset`` (checked like ``grasp_palm_offset``; the Rust task
+    takes it for the UR5 + Allegro only) and
     ``grasp_squeeze_at_lift`` (checked: a bool; only the relocate env and its vector env have it
     as a keyword); a 0 (a 1 for ``approach_slowdown``, False for ``fit_root_in_range`` and
-    ``grasp_squeeze_at_lift``, None for ``object_servo`` and ``grasp_palm_offset``) adds nothing."""
+    ``grasp_squeeze_at_lift``, None for ``object_servo``, ``grasp_palm_offset`` and
+    ``grasp_carry_offset``) adds nothing."""
     if isinstance(tail_ease_steps, bool) or not isinstance(tail_ease_steps, (int, np.integer)) \
             or not 0 <= int(tail_ease_steps) <= 30:
         raise ValueError(f"tail_ease_steps must be an int in [0, 30], got {tail_ease_steps!r}")
@@ -133,19 +136,22 @@ def with_common_task_options(task_options: dict[str, Any] | None, tail_ease_step
                 or not np.isfinite(float(v)) or float(v) < 0.0 for v in pair):
             raise ValueError("object_servo must be None or (gain, damping in s[, integral gain in 1/s]) of finite numbers "
                              f">= 0, got {object_servo!r}")
-    if grasp_palm_offset is not None:
-        xyz = list(grasp_palm_offset) if isinstance(grasp_palm_offset, (list, tuple, np.ndarray)) else None
+    for name, value in (("grasp_palm_offset", grasp_palm_offset), ("grasp_carry_offset", grasp_carry_offset)):
+        if value is None:
+            continue
+        xyz = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
         if xyz is None or len(xyz) != 3 or any(
                 isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))
                 or not np.isfinite(float(v)) or abs(float(v)) > 0.4 for v in xyz):
-            raise ValueError(f"grasp_palm_offset must be None or three finite numbers in [-0.4, 0.4] (m, x, y, z), "
-                             f"got {grasp_palm_offset!r}")
+            raise ValueError(f"{name} must be None or three finite numbers in [-0.4, 0.4] (m, x, y, z), got {value!r}")
     extra = {}
     if object_servo is not None:
         servo = [float(v) for v in object_servo]
         extra["object_servo"] = (servo[0], servo[1], servo[2] if len(servo) == 3 else 0.0)
     if grasp_palm_offset is not None:
         extra["grasp_palm_offset"] = [float(v) for v in grasp_palm_offset]
+    if grasp_carry_offset is not None:
+        extra["grasp_carry_offset"] = [float(v) for v in grasp_carry_offset]
     if int(tail_ease_steps) != 0:
         extra["tail_ease_steps"] = int(tail_ease_steps)
     if float(approach_open) != 0.0:
@@ -358,6 +364,7 @@ class RelocateEnv(gym.Env):
     | `fit_root_in_range` | False | Adroit: re-solve the six root joints (slides and hinges, within their limits) of every reference frame whose root slides leave their range, so that the palm and fingertips stay where the unclipped frame puts them; the fingers and the reference hand points are kept. False = upstream (the servos clip the slides). Ours: far goals take the moved reference 10-20 cm past the slides' range, where the committed policies reach SR3 0.02 (docs/results.md, "Session 22"). `episode_reference()` reports `root_fit_frames` and `root_fit_error` |
     | `object_servo` | None | (gain, damping in s[, integral gain in 1/s]): with `action_mode="residual"`, from the end of the pre-grasp on, while the object's centre of mass is 1 cm or more above its start, the root slides' targets move the palm by gain x (reference object position one step ahead - object position) - damping x object velocity (each slide's share within its residual bound), plus integral gain x the error summed over the control steps since it began acting (the integral's share also held within the bound: no wind-up; 0 or left out = off). None = upstream. Ours: the slide servos swing and sag with a held object once the reference stops, which leaves it 5-10 cm from the goal; (4, 0.36) makes the zero-residual replay of the can and the clamp end within 3 cm (docs/results.md, "Session 26"); the proportional servo leaves a held object sagging (the sugar box's replay 1.4-1.8 cm below the goal), which the integral gain 4 brings to 0.1-0.3 cm in three of four lifted episodes; it does not help the mustard bottle ("Session 30"). Not part of `reference_actions()` |
     | `grasp_palm_offset` | None | (dx, dy, dz) in m, world frame: with `action_mode="residual"`, from the end of the pre-grasp on, the root slides' reference targets (the base of the residual actions and of `reference_actions()`) move the palm by this much; the rewards still compare with the reference itself. None = upstream. Ours: the human's grasp, replayed, slides off the mug, and pressing the palm further along +y and higher holds it; `vividex grasp-search` finds one per sequence from zero-residual replays (docs/results.md, "Session 28"). With `hand="allegro"` (any arm action mode) it moves the palm pose the per-reset arm IK solves instead, in the episode's frame (turned with the object's random yaw), ramped in linearly over the pre-grasp window and whole over the manipulation frames: the human holds the mug `-143304` by its handle and the pinch throws it; the palm 8 cm along -x and 10 cm along +y, on the body, lifts it (docs/allegro.md, "Session 34") |
+    | `grasp_carry_offset` | None | (dx, dy, dz) in m, UR5 + Allegro only, in the episode's frame like `grasp_palm_offset`: the palm offset the carry ends with. From the reference's lift frame (its object 1 cm above the first manipulation frame's) the arm IK's palm offset goes linearly from `grasp_palm_offset` (0 when unset) to this over half of the frames left, then holds it; the held object moves with the palm. None = `grasp_palm_offset` all through. Ours: the mug `-143304`'s body grasp pushes the mug before it rises, and its lifted replays end 8 cm along -x and 4 cm along +y of the goal (docs/allegro.md, "Session 35") |
     | `grasp_squeeze_at_lift` | False | start `grasp_squeeze` at the reference's lift frame (the first manipulation frame whose reference object is 1 cm above the first one's, the grasp frame of `grasp_check.scripted_grasp`) instead of at the end of the pre-grasp. False = upstream's timing. Ours: squeezed from the end of the pre-grasp, the fingers close while the palm is still on its way and knock the mustard bottle over; the scripted grasp holds it with the squeeze from halfway to the lift frame on (docs/results.md, "Session 30") |
     | `tail_ease_steps` | 0 | frames over which the reference tail slows to rest at the goal (0 = upstream: 2 cm per step up to the goal, then a dead stop, which the kp 175 root servos overshoot by 5-8 cm; docs/results.md) |
     | `reward` | upstream | dict of reward options (see Rewards) |
@@ -519,6 +526,7 @@ class RelocateEnv(gym.Env):
         object_servo: tuple[float, ...] | None = None,
         grasp_palm_offset: tuple[float, float, float] | None = None,
         grasp_squeeze_at_lift: bool = False,
+        grasp_carry_offset: tuple[float, float, float] | None = None,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -533,7 +541,7 @@ class RelocateEnv(gym.Env):
                                                                         pregrasp_window, arm_ik_max_step,
                                                                         approach_slowdown, fit_root_in_range,
                                                                         object_servo, grasp_palm_offset,
-                                                                        grasp_squeeze_at_lift),
+                                                                        grasp_squeeze_at_lift, grasp_carry_offset),
                                   hand=hand)
         self._vision = {"obs_mode": obs_mode, "point_cloud": point_cloud}
         self._task = _vividex.TaskEnv(**self._kwargs, seed=0, **self._vision)
@@ -640,6 +648,7 @@ class RelocateEnv(gym.Env):
             object_servo=(k.get("task_options") or {}).get("object_servo"),
             grasp_palm_offset=(k.get("task_options") or {}).get("grasp_palm_offset"),
             grasp_squeeze_at_lift=(k.get("task_options") or {}).get("grasp_squeeze_at_lift", False),
+            grasp_carry_offset=(k.get("task_options") or {}).get("grasp_carry_offset"),
             render_mode=state.get("render_mode"),
             render_camera=state.get("render", {}).get("camera"),
             render_size=(state.get("render", {}).get("width", 480), state.get("render", {}).get("height", 480)),

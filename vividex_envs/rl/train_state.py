@@ -56,7 +56,7 @@ EVAL_COLUMNS = ("step", *METRIC_KEYS, "success", "return", "stage", "pregrasp_su
 _ENV_KEYS = ("object", "trajectory", "action_mode", "residual_scale", "residual_finger_scale", "grasp_squeeze",
              "hand_init", "reward", "sim", "hand", "tail_ease_steps",
              "approach_open", "pregrasp_window", "arm_ik_max_step", "approach_slowdown", "fit_root_in_range",
-             "object_servo", "grasp_palm_offset", "grasp_squeeze_at_lift")
+             "object_servo", "grasp_palm_offset", "grasp_squeeze_at_lift", "grasp_carry_offset")
 #: Seed base of the curriculum's stochastic episodes (apart from the evaluation seeds).
 _CURRICULUM_SEED = 1_000_000
 

@@ -179,7 +179,7 @@ fn make_spec(
     Ok(spec)
 }
 
-/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`, `approach_slowdown`; Allegro: `arm_ik_max_step`; Adroit: `fit_root_in_range`, `object_servo`; all: `grasp_palm_offset`, `grasp_squeeze_at_lift`); `None` values mean the default.
+/// Task options (pour: `particle_count`, `particle_radius`; all: `tail_ease_steps`, `approach_open`, `pregrasp_window`, `approach_slowdown`; Allegro: `arm_ik_max_step`; Adroit: `fit_root_in_range`, `object_servo`; all: `grasp_palm_offset`, `grasp_squeeze_at_lift`; Allegro: `grasp_carry_offset`); `None` values mean the default.
 fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
     let mut o = TaskOptions::default();
     for (k, v) in d.iter() {
@@ -195,12 +195,13 @@ fn task_options_of(d: &Bound<'_, PyDict>) -> PyResult<TaskOptions> {
             "fit_root_in_range" => o.fit_root_in_range = v.extract()?,
             "object_servo" => o.object_servo = v.extract()?,
             "grasp_palm_offset" => o.grasp_palm_offset = v.extract()?,
+            "grasp_carry_offset" => o.grasp_carry_offset = v.extract()?,
             "grasp_squeeze_at_lift" => o.grasp_squeeze_at_lift = v.extract()?,
             other => {
                 return Err(to_py(VividexError::unknown(
                     "task option",
                     other,
-                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window", "arm_ik_max_step", "approach_slowdown", "fit_root_in_range", "object_servo", "grasp_palm_offset", "grasp_squeeze_at_lift"],
+                    &["particle_count", "particle_radius", "tail_ease_steps", "approach_open", "pregrasp_window", "arm_ik_max_step", "approach_slowdown", "fit_root_in_range", "object_servo", "grasp_palm_offset", "grasp_carry_offset", "grasp_squeeze_at_lift"],
                 )))
             }
         }

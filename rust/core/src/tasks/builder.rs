@@ -167,6 +167,7 @@ fn task_config(spec: &EnvSpec, kind: TaskKind, mut params: TaskParams, hand: Han
         object_servo: spec.task_options.object_servo.map(|(gain, damping, integral)| ObjectServo { gain, damping, integral }),
         grasp_squeeze_at_lift: spec.task_options.grasp_squeeze_at_lift.unwrap_or(false),
         grasp_palm_offset: spec.task_options.grasp_palm_offset.map(|[x, y, z]| rapier3d::na::Vector3::new(x, y, z)),
+        grasp_carry_offset: spec.task_options.grasp_carry_offset.map(|[x, y, z]| rapier3d::na::Vector3::new(x, y, z)),
         hand_init: spec.hand_init,
         hand,
     }

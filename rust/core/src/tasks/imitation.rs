@@ -164,6 +164,16 @@ pub struct TaskConfig {
     ///
     /// Found per sequence by `vividex grasp-search`.
     pub grasp_palm_offset: Option<Vector3<f64>>,
+    /// UR5 + Allegro: the palm offset (m, episode frame, like `grasp_palm_offset`) the carry ends
+    /// with; `None` = `grasp_palm_offset` all through the carry. From the reference's lift frame
+    /// (the first manipulation frame whose object is [`SQUEEZE_LIFT_HEIGHT`] above the first's)
+    /// the arm IK's palm offset goes linearly from `grasp_palm_offset` (zero when that is off) to
+    /// this over [`CARRY_OFFSET_RAMP_SHARE`] of the frames left, then holds it. The object is
+    /// held by then, so it moves with the palm. Ours: fingertips that push the object before it
+    /// rises leave a constant error that the reference's carry keeps (the mug `-143304`'s body
+    /// grasp: its lifted replays end 8 cm along -x and 4 cm along +y of the goal,
+    /// docs/allegro.md "Session 35").
+    pub grasp_carry_offset: Option<Vector3<f64>>,
     /// Where the hand starts an episode.
     pub hand_init: HandInit,
     /// The robot: the Adroit hand ([MJ]) or the UR5 + Allegro ([SP]).
@@ -204,6 +214,11 @@ pub struct ObjectServo {
 
 /// Largest |component| (m) of `grasp_palm_offset` accepted (the widest root slide's half range).
 pub const MAX_GRASP_PALM_OFFSET: f64 = 0.4;
+
+/// Share of the manipulation frames after the lift frame over which `grasp_carry_offset` is
+/// ramped in (ours: the correction is whole by the middle of the carry, so that the arm has the
+/// rest of it to settle before the episode's end).
+pub const CARRY_OFFSET_RAMP_SHARE: f64 = 0.5;
 
 /// Rise (m) of the reference object over its first manipulation frame that marks the lift frame
 /// of [`TaskConfig::grasp_squeeze_at_lift`] (the grasp frame of `grasp_check.scripted_grasp`).
@@ -425,18 +440,24 @@ fn world_root() -> RootFrame {
 /// keeps each arm joint within `max_step` rad of the previous frame's (`ik::solve_pose_within`).
 /// With `offset` (world frame, m), the palm targets move by `offset` scaled by a ramp: from 0 at
 /// the first pre-grasp frame to 1 at the last, then 1 over the manipulation frames
-/// (`TaskConfig::grasp_palm_offset`). Returns the worst palm position error (m), measured against
-/// the moved targets.
-fn palm_form_to_arm(robot: &Robot, palm: usize, q_start: &[f64], episode: &mut EpisodeReference, max_step: Option<f64>, offset: Option<Vector3<f64>>) -> f64 {
+/// (`TaskConfig::grasp_palm_offset`). With `carry` (world frame, m), the offset then goes from
+/// `offset` to `carry` over the carry ([`carry_offset_ramp`]; `TaskConfig::grasp_carry_offset`).
+/// Returns the worst palm position error (m), measured against the moved targets.
+fn palm_form_to_arm(robot: &Robot, palm: usize, q_start: &[f64], episode: &mut EpisodeReference, max_step: Option<f64>, offset: Option<Vector3<f64>>, carry: Option<Vector3<f64>>) -> f64 {
     let mut q = q_start.to_vec();
     let mut worst = 0.0f64;
     let arm = ur5_allegro::ARM_DOF;
     let mut first = true;
     let n_pre = episode.pre_qpos.len();
+    let carry_ramp = carry_offset_ramp(&episode.object_pos);
+    let grasp = offset.unwrap_or_else(Vector3::zeros);
     for (part, frames) in [&mut episode.pre_qpos, &mut episode.qpos].into_iter().enumerate() {
         for (i, f) in frames.iter_mut().enumerate() {
             let ramp = if part == 1 || n_pre < 2 { 1.0 } else { i as f64 / (n_pre - 1) as f64 };
-            let shift = offset.map_or_else(Vector3::zeros, |o| o * ramp);
+            let mut shift = grasp * ramp;
+            if let (Some(c), 1) = (carry, part) {
+                shift += (c - grasp) * carry_ramp(i);
+            }
             let target = Isometry3::from_parts(
                 Translation3::new(f[0] + shift.x, f[1] + shift.y, f[2] + shift.z),
                 euler_xyz_intrinsic(f[3], f[4], f[5]),
@@ -451,6 +472,17 @@ fn palm_form_to_arm(robot: &Robot, palm: usize, q_start: &[f64], episode: &mut E
         }
     }
     worst
+}
+
+/// The share (0 to 1) of `grasp_carry_offset` in manipulation frame `i`: 0 up to the lift frame
+/// (the first whose object is [`SQUEEZE_LIFT_HEIGHT`] above the first frame's; the last frame if
+/// none is), then linear to 1 over [`CARRY_OFFSET_RAMP_SHARE`] of the frames left, then 1.
+fn carry_offset_ramp(object_pos: &[Vector3<f64>]) -> impl Fn(usize) -> f64 {
+    let n = object_pos.len();
+    let z0 = object_pos.first().map_or(0.0, |p| p.z);
+    let lift = object_pos.iter().position(|p| p.z >= z0 + SQUEEZE_LIFT_HEIGHT).unwrap_or(n.saturating_sub(1));
+    let span = (CARRY_OFFSET_RAMP_SHARE * n.saturating_sub(1 + lift) as f64).max(1.0);
+    move |i| ((i as f64 - lift as f64) / span).clamp(0.0, 1.0)
 }
 
 impl ImitationTask {
@@ -501,6 +533,14 @@ impl ImitationTask {
             }
             if let Some(v) = offset.iter().find(|v| !(v.is_finite() && v.abs() <= MAX_GRASP_PALM_OFFSET)) {
                 return Err(VividexError::Value(format!("grasp_palm_offset components must be finite and lie in [-{MAX_GRASP_PALM_OFFSET}, {MAX_GRASP_PALM_OFFSET}] m, got {v}")));
+            }
+        }
+        if let Some(carry) = config.grasp_carry_offset {
+            if config.hand != Hand::Allegro {
+                return Err(VividexError::Value("grasp_carry_offset needs hand 'allegro' (it moves the palm targets of the arm IK)".into()));
+            }
+            if let Some(v) = carry.iter().find(|v| !(v.is_finite() && v.abs() <= MAX_GRASP_PALM_OFFSET)) {
+                return Err(VividexError::Value(format!("grasp_carry_offset components must be finite and lie in [-{MAX_GRASP_PALM_OFFSET}, {MAX_GRASP_PALM_OFFSET}] m, got {v}")));
             }
         }
         if config.hand == Hand::Adroit && config.reward.variant == RewardVariant::Sapien {
@@ -585,7 +625,8 @@ impl ImitationTask {
         }
         if self.config.hand == Hand::Allegro {
             let offset = self.config.grasp_palm_offset.map(|o| motion.rotation * o);
-            palm_form_to_arm(&self.scene.robot, self.hand.tracked[0], &rest, &mut self.episode, self.config.arm_ik_max_step, offset);
+            let carry = self.config.grasp_carry_offset.map(|o| motion.rotation * o);
+            palm_form_to_arm(&self.scene.robot, self.hand.tracked[0], &rest, &mut self.episode, self.config.arm_ik_max_step, offset, carry);
         }
 
         self.scene.restore(&self.initial);

@@ -53,6 +53,9 @@ pub struct TaskOptions {
     /// pre-grasp; UR5 + Allegro, on the palm targets of the per-reset arm IK, ramped in over the
     /// pre-grasp window.
     pub grasp_palm_offset: Option<[f64; 3]>,
+    /// UR5 + Allegro: the palm offset (m) the carry ends with (`TaskConfig::grasp_carry_offset`;
+    /// None = `grasp_palm_offset` all through).
+    pub grasp_carry_offset: Option<[f64; 3]>,
     /// All hands: start `grasp_squeeze` at the reference's lift frame instead of at the end of the
     /// pre-grasp (`TaskConfig::grasp_squeeze_at_lift`; None = false, upstream's timing).
     pub grasp_squeeze_at_lift: Option<bool>,
