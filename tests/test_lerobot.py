@@ -165,6 +165,57 @@ def test_resume_with_more_policies_extends_the_dataset_in_its_cloud_settings(tmp
         lrd.collect([str(REPO / "policies" / "relocate" / f"{_CAN}.zip")], root=root, repo_id="local/ext", episodes=1, keep="all", seed=3)
 
 
+def test_drop_sources_copies_the_dataset_without_a_teacher_and_collect_replaces_it(tmp_path, data_dir):
+    """`drop_sources`: the copy keeps the other source's episodes (the same frames), its journal lists
+    that source only, and a resume with a new policy after it adds the new teacher's episodes as a
+    collection from scratch would; the original is not touched. Old journals (no
+    `episode_sources`) are read in source order, checked against each episode's task."""
+    import shutil
+
+    teacher = tmp_path / "teacher.zip"  # a second, distinct source policy: a copy of the can policy
+    shutil.copy(REPO / "policies" / "relocate" / f"{_CAN}.zip", teacher)
+    shutil.copy(REPO / "policies" / "relocate" / f"{_CAN}.json", tmp_path / "teacher.json")
+    pc = {"num_points": 64, "frame": "target"}
+    root, out = tmp_path / "ds", tmp_path / "without"
+    lrd.collect(["reference", str(teacher)], root=root, repo_id="local/drop", episodes=2, keep="all", seed=3,
+                point_cloud=pc, data_dir=data_dir)
+    journal = lrd.load_journal(root)
+    assert journal["episode_sources"] == [0, 0, 1, 1]
+    tasks = [s["task"] for s in journal["sources"]]
+    assert tasks[0] != tasks[1], "the test needs two objects"
+
+    s = lrd.drop_sources(root, out, [str(teacher)])
+    assert (s["episodes_dropped"], s["episodes"]) == (2, 2)
+    j = lrd.load_journal(out)
+    assert [x["policy"] for x in j["sources"]] == ["reference"] and j["episode_sources"] == [0, 0]
+    assert lrd.load_journal(root)["episodes"] == 4
+    full = LeRobotDataset("local/drop", root=root).hf_dataset.with_format("numpy")
+    kept = LeRobotDataset("local/drop", root=out)
+    n = int(kept.meta.total_frames)
+    np.testing.assert_array_equal(np.asarray(kept.hf_dataset.with_format("numpy")["action"][:]),
+                                  np.asarray(full["action"][:n]))
+
+    s = lrd.collect(["reference", str(teacher)], root=out, repo_id="local/drop", episodes=2, keep="all", seed=3,
+                    data_dir=data_dir)
+    assert s["episodes"] == 4 and lrd.load_journal(out)["episode_sources"] == [0, 0, 1, 1]
+    again = LeRobotDataset("local/drop", root=out).hf_dataset.with_format("numpy")
+    for key in ("action", "observation.point_cloud"):
+        np.testing.assert_array_equal(np.asarray(again[key][:]), np.asarray(full[key][:]))
+
+    with pytest.raises(ValueError, match="is not a source"):
+        lrd.drop_sources(root, tmp_path / "x", ["policies/relocate/nothing.zip"])
+    with pytest.raises(FileExistsError, match="exists"):
+        lrd.drop_sources(root, out, ["reference"])
+    with pytest.raises(ValueError, match="without a source"):
+        lrd.drop_sources(root, tmp_path / "y", ["reference", str(teacher)])
+    # A journal from before the record: source order, checked against the episodes' tasks.
+    del journal["episode_sources"]
+    assert lrd.episode_sources(root, journal) == [0, 0, 1, 1]
+    journal["sources"][0]["kept"], journal["sources"][1]["kept"] = 1, 3
+    with pytest.raises(ValueError, match="episode 1 has task"):
+        lrd.episode_sources(root, journal)
+
+
 _COLLECT_SCRIPT = """
 import sys
 from vividex_envs.lerobot.dataset import collect

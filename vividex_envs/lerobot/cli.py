@@ -1,4 +1,4 @@
-"""``vividex collect`` and ``vividex train-visual`` (added to ``vividex_envs.cli``'s parser).
+"""``vividex collect``, ``vividex drop-sources`` and ``vividex train-visual`` (added to ``vividex_envs.cli``'s parser).
 
 Only argparse here: LeRobot is imported when a command runs, so ``vividex --help`` works without it.
 """
@@ -12,7 +12,7 @@ from typing import Any
 
 __all__ = ["COMMANDS", "add_commands", "lerobot_missing_message"]
 
-COMMANDS = ("collect", "train-visual")
+COMMANDS = ("collect", "drop-sources", "train-visual")
 
 
 def lerobot_missing_message(err: ImportError) -> str:
@@ -59,6 +59,19 @@ def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
     c.add_argument("--private", action="store_true", help="with --push-to-hub: a private repository")
     c.add_argument("--quiet", action="store_true", help="no per-episode lines")
     c.set_defaults(lerobot_func=_cmd_collect)
+
+    d = sub.add_parser(
+        "drop-sources", help="copy a collected dataset without the episodes of some of its source policies",
+        description="Copy the dataset at --root to --out without the episodes of the given --policy sources "
+                    "(LeRobot's delete_episodes). The copy's journal lists the other sources, so 'vividex collect "
+                    "--root OUT' with them and a new --policy after them replaces a teacher without collecting "
+                    "the rest again. --root is not modified.",
+    )
+    d.add_argument("--root", required=True, help="dataset written by vividex collect")
+    d.add_argument("--out", required=True, help="new directory for the copy")
+    d.add_argument("--policy", action="append", required=True, metavar="PATH",
+                   help="source policy to drop, as the journal lists it (repeat for several)")
+    d.set_defaults(lerobot_func=_cmd_drop_sources)
 
     t = sub.add_parser(
         "train-visual", help="train a LeRobot point-cloud policy on a collected dataset",
@@ -113,6 +126,15 @@ def _cmd_collect(a: argparse.Namespace) -> int:
           f"{' (resumed)' if s['resumed'] else ''}{' (rolled back an interrupted commit)' if s['recovered'] else ''}; "
           f"{t['frames_written']} frames written this run at {t['frames_written_per_s']:.0f} frames/s")
     return 130 if s["interrupted"] else 0
+
+
+def _cmd_drop_sources(a: argparse.Namespace) -> int:
+    from vividex_envs.lerobot.dataset import drop_sources
+
+    s = drop_sources(a.root, a.out, a.policy, progress=lambda m: print(m, file=sys.stderr))
+    print(f"{s['out']}: {s['episodes']} episodes, {s['frames']} frames "
+          f"({s['episodes_dropped']} episodes of {len(s['dropped'])} source(s) dropped)")
+    return 0
 
 
 def _cmd_train_visual(a: argparse.Namespace) -> int:

@@ -33,7 +33,9 @@ every kept episode is committed on its own: rolled out in memory, then ``resume`
 finalised dataset; one inside a commit is rolled back on the next start (``meta/`` is backed up in
 ``.vividex_commit/`` before each commit; files that the journal does not list are removed). Ctrl-C
 and SIGTERM are deferred until the running commit has finished. Running ``collect`` again on the
-same root resumes: attempt counters and seeds continue from the journal.
+same root resumes: attempt counters and seeds continue from the journal. The journal records the
+source of each episode (``episode_sources``); ``drop_sources`` copies a dataset without the
+episodes of some sources, so that a resume can replace a teacher.
 
 Determinism: attempt ``k`` of a policy is reset with seed ``seed + k``; the same arguments give the
 same dataset.
@@ -68,6 +70,8 @@ __all__ = [
     "VIDEO_KEY",
     "collect",
     "dataset_features",
+    "drop_sources",
+    "episode_sources",
     "load_journal",
     "proprioception",
     "recover",
@@ -206,6 +210,110 @@ def recover(root: str | os.PathLike) -> bool:
         shutil.copytree(backup / "meta", root / "meta")
     shutil.rmtree(backup)
     return True
+
+
+# ---------------------------------------------------------------------------------------- sources of episodes
+
+
+def episode_sources(root: str | os.PathLike, journal: dict[str, Any] | None = None) -> list[int]:
+    """Index (into the journal's ``sources``) of the source policy of each episode of a dataset.
+
+    Journals record it per episode (``episode_sources``). Older ones did not: their episodes are then
+    taken in source order (one pass, as a collection without a resume writes them), checked against
+    each episode's task string; a ``ValueError`` if the two disagree (a resumed collection).
+    """
+    from lerobot.datasets import LeRobotDatasetMetadata
+
+    root = Path(root)
+    journal = journal if journal is not None else load_journal(root)
+    if journal is None:
+        raise FileNotFoundError(f"{root}: no {JOURNAL}; not a dataset written by vividex collect")
+    stored = journal.get("episode_sources")
+    if stored is not None:
+        if len(stored) != journal["episodes"]:
+            raise ValueError(f"{root / JOURNAL}: episode_sources has {len(stored)} entries for "
+                             f"{journal['episodes']} episodes")
+        return [int(i) for i in stored]
+    order = [i for i, s in enumerate(journal["sources"]) for _ in range(int(s["kept"]))]
+    if len(order) != journal["episodes"]:
+        raise ValueError(f"{root / JOURNAL}: its sources keep {len(order)} episodes, the dataset has "
+                         f"{journal['episodes']}")
+    meta = LeRobotDatasetMetadata(journal["repo_id"], root=root)
+    tasks = [list(t) for t in meta.episodes["tasks"]]
+    for ep, (src, t) in enumerate(zip(order, tasks)):
+        if t != [journal["sources"][src]["task"]]:
+            raise ValueError(
+                f"{root}: episode {ep} has task {t}, but in source order it would come from "
+                f"{journal['sources'][src]['policy']!r} ({journal['sources'][src]['task']!r}); this journal "
+                "predates episode_sources and was resumed, so its episodes cannot be told apart")
+    return order
+
+
+def drop_sources(root: str | os.PathLike, out: str | os.PathLike, policies: Sequence[str],
+                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Copy the dataset at ``root`` to ``out`` without the episodes of the given source policies.
+
+    The journal of ``out`` lists the remaining sources (their attempt counters kept), so
+    ``collect`` on ``out`` resumes them and takes new policies listed after them: this replaces
+    a teacher by a better one without collecting the others again. Uses LeRobot's
+    ``dataset_tools.delete_episodes``; ``root`` is not modified.
+
+    Returns ``{"root", "out", "dropped": [policy, ...], "episodes_dropped", "episodes", "frames"}``.
+    """
+    from lerobot.datasets import LeRobotDataset
+    from lerobot.datasets.dataset_tools import delete_episodes
+
+    from vividex_envs.rl.evaluate import _resolve_policy_path
+
+    say = progress or (lambda _m: None)
+    root, out = Path(root).expanduser().resolve(), Path(out).expanduser().resolve()
+    journal = load_journal(root) if root.is_dir() else None
+    if journal is None:
+        raise FileNotFoundError(f"{root}: no {JOURNAL}; not a dataset written by vividex collect")
+    if (root / _BACKUP).exists():
+        raise ValueError(f"{root} holds an interrupted commit ({_BACKUP}); run vividex collect on it once to "
+                         "roll it back, then drop sources")
+    if out.exists():
+        raise FileExistsError(f"{out} exists; give a new directory for the copy")
+    if not policies:
+        raise ValueError("give at least one source policy to drop")
+    stored = [s["policy"] for s in journal["sources"]]
+    def where(p: str) -> Path | str:
+        if p == "reference":
+            return p
+        try:
+            return Path(_resolve_policy_path(p)).resolve()
+        except (FileNotFoundError, ValueError):
+            return Path(p).expanduser().resolve()
+
+    drop: set[int] = set()
+    for p in policies:
+        hits = [i for i, s in enumerate(stored) if s == p or where(s) == where(p)]
+        if not hits:
+            raise ValueError(f"{p!r} is not a source of {root}; its sources are {stored}")
+        drop.update(hits)
+    if len(drop) == len(stored):
+        raise ValueError(f"dropping {sorted(policies)} would leave {root} without a source")
+    per_episode = episode_sources(root, journal)
+    gone = [ep for ep, s in enumerate(per_episode) if s in drop]
+    remap = {old: new for new, old in enumerate(i for i in range(len(stored)) if i not in drop)}
+    new_journal = {**journal, "sources": [s for i, s in enumerate(journal["sources"]) if i not in drop],
+                   "episode_sources": [remap[s] for s in per_episode if s not in drop]}
+    staging = out.with_name(out.name + ".partial")
+    if staging.exists():
+        shutil.rmtree(staging)
+    if gone:
+        say(f"dropping {len(gone)} of {journal['episodes']} episodes")
+        ds = delete_episodes(LeRobotDataset(journal["repo_id"], root=root), gone, output_dir=staging,
+                             repo_id=journal["repo_id"])
+        new_journal["episodes"], new_journal["frames"] = int(ds.meta.total_episodes), int(ds.meta.total_frames)
+    else:  # the sources kept no episode: a plain copy
+        shutil.copytree(root, staging)
+    new_journal["files"] = _payload_files(staging)
+    _write_json_atomic(staging / JOURNAL, new_journal)
+    os.replace(staging, out)
+    return {"root": str(root), "out": str(out), "dropped": [stored[i] for i in sorted(drop)],
+            "episodes_dropped": len(gone), "episodes": new_journal["episodes"], "frames": new_journal["frames"]}
 
 
 # ---------------------------------------------------------------------------------------- sources
@@ -447,6 +555,11 @@ def collect(
         journal = {"format": _JOURNAL_FORMAT, "repo_id": repo_id, "settings": settings, "sources": [],
                    "episodes": 0, "frames": 0, "files": [], "features": None, "fps": None}
     resumed = journal["episodes"] > 0
+    if "episode_sources" not in journal:  # a journal from before the record: recover it if it can be
+        try:
+            journal["episode_sources"] = episode_sources(root, journal) if resumed else []
+        except ValueError:
+            journal["episode_sources"] = None
 
     data = resolve_data_dir(data_dir)
     t_roll = t_write = 0.0
@@ -455,7 +568,7 @@ def collect(
     deferred = _Deferred()
     try:
         with _sigterm_as_interrupt():
-            for src in sources:
+            for src_index, src in enumerate(sources):
                 if src.kept >= episodes or src.attempts >= max_attempts:
                     continue
                 src_data = data
@@ -504,6 +617,8 @@ def collect(
                         with deferred.signals():
                             src.kept += 1
                             journal["sources"] = [s.as_json() for s in sources]
+                            if journal["episode_sources"] is not None:
+                                journal["episode_sources"].append(src_index)
                             _commit(LeRobotDataset, root, staging, repo_id, fps, feats, frames, src.task, journal,
                                     robot_type=ROBOT_TYPES.get(env.unwrapped.hand, env.unwrapped.hand))
                         t_write += time.perf_counter() - t0
