@@ -216,6 +216,40 @@ def test_drop_sources_copies_the_dataset_without_a_teacher_and_collect_replaces_
         lrd.episode_sources(root, journal)
 
 
+def test_merge_datasets_joins_parallel_collections_of_one_source(tmp_path, small_dataset):
+    """Two collections of the same source with other seeds merge into one source (kept and attempts
+    add up, episodes in part order, frames unchanged); the same seed twice, other features, and a
+    resume of the merged dataset are refused."""
+    with _built_in_env():
+        lrd.collect(["reference"], root=tmp_path / "b", repo_id="local/test", episodes=2, keep="all", seed=7,
+                    point_cloud=CLOUD)
+        lrd.collect(["reference"], root=tmp_path / "c", repo_id="local/test", episodes=1, keep="all", seed=3,
+                    point_cloud=CLOUD)
+        lrd.collect(["reference"], root=tmp_path / "d", repo_id="local/test", episodes=1, keep="all", seed=9,
+                    point_cloud={"num_points": 128, "frame": "target"})
+    s = lrd.merge_datasets([small_dataset, tmp_path / "b"], tmp_path / "m")
+    assert (s["episodes"], len(s["sources"])) == (6, 1)
+    assert (s["sources"][0]["kept"], s["sources"][0]["attempts"]) == (6, 6)
+    j = lrd.load_journal(tmp_path / "m")
+    assert j["episode_sources"] == [0] * 6 and [p["seed"] for p in j["merged_from"]] == [3, 7]
+    merged = LeRobotDataset("local/test", root=tmp_path / "m")
+    a = LeRobotDataset("local/test", root=small_dataset).hf_dataset.with_format("numpy")
+    b = LeRobotDataset("local/test", root=tmp_path / "b").hf_dataset.with_format("numpy")
+    m = merged.hf_dataset.with_format("numpy")
+    for key in ("action", "observation.point_cloud"):
+        np.testing.assert_array_equal(np.asarray(m[key][:]), np.concatenate([np.asarray(a[key][:]), np.asarray(b[key][:])]))
+    assert merged.meta.total_episodes == 6 and list(merged.meta.episodes["episode_index"]) == list(range(6))
+
+    with pytest.raises(ValueError, match="with seed 3: their episodes would repeat"):
+        lrd.merge_datasets([small_dataset, tmp_path / "c"], tmp_path / "x")
+    with pytest.raises(ValueError, match="has features"):
+        lrd.merge_datasets([small_dataset, tmp_path / "d"], tmp_path / "y")
+    with pytest.raises(FileExistsError):
+        lrd.merge_datasets([small_dataset, tmp_path / "b"], tmp_path / "m")
+    with pytest.raises(ValueError, match="merged from 2 collections"):
+        lrd.collect([], root=tmp_path / "m", repo_id="local/test", episodes=8, keep="all", seed=3)
+
+
 _COLLECT_SCRIPT = """
 import sys
 from vividex_envs.lerobot.dataset import collect

@@ -21,6 +21,7 @@ Subcommands::
                         [--mode test|train] [--stage 0|1|2] [--env-kwargs JSON]
     vividex collect --policy PATH|reference [--policy ...] --episodes N --root DIR --repo-id ID
                         [--keep success|all] [--push-to-hub] ...          (LeRobot extra)
+    vividex merge-datasets --root DIR --root DIR [--root ...] --out NEW        (LeRobot extra)
     vividex drop-sources --root DIR --out NEW --policy PATH [--policy ...]     (LeRobot extra)
     vividex train-visual --dataset DIR --policy vividex_dp3_cpu --steps N --out DIR  (LeRobot extra)
 

@@ -1,4 +1,4 @@
-"""``vividex collect``, ``vividex drop-sources`` and ``vividex train-visual`` (added to ``vividex_envs.cli``'s parser).
+"""``vividex collect``, ``vividex merge-datasets``, ``vividex drop-sources`` and ``vividex train-visual`` (added to ``vividex_envs.cli``'s parser).
 
 Only argparse here: LeRobot is imported when a command runs, so ``vividex --help`` works without it.
 """
@@ -12,7 +12,7 @@ from typing import Any
 
 __all__ = ["COMMANDS", "add_commands", "lerobot_missing_message"]
 
-COMMANDS = ("collect", "drop-sources", "train-visual")
+COMMANDS = ("collect", "merge-datasets", "drop-sources", "train-visual")
 
 
 def lerobot_missing_message(err: ImportError) -> str:
@@ -59,6 +59,17 @@ def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
     c.add_argument("--private", action="store_true", help="with --push-to-hub: a private repository")
     c.add_argument("--quiet", action="store_true", help="no per-episode lines")
     c.set_defaults(lerobot_func=_cmd_collect)
+
+    m = sub.add_parser(
+        "merge-datasets", help="merge datasets written by vividex collect (e.g. one collector per core)",
+        description="Merge the datasets given by --root into --out (their episodes written again with LeRobot's writer). They must share "
+                    "features and collection settings; a policy in several of them (collected with different "
+                    "--seed) becomes one source. The parts are not modified; the merged dataset is not resumed.",
+    )
+    m.add_argument("--root", action="append", required=True, metavar="DIR", help="a part (repeat, two or more)")
+    m.add_argument("--out", required=True, help="new directory for the merged dataset")
+    m.add_argument("--repo-id", default=None, help="default: the first part's")
+    m.set_defaults(lerobot_func=_cmd_merge_datasets)
 
     d = sub.add_parser(
         "drop-sources", help="copy a collected dataset without the episodes of some of its source policies",
@@ -126,6 +137,16 @@ def _cmd_collect(a: argparse.Namespace) -> int:
           f"{' (resumed)' if s['resumed'] else ''}{' (rolled back an interrupted commit)' if s['recovered'] else ''}; "
           f"{t['frames_written']} frames written this run at {t['frames_written_per_s']:.0f} frames/s")
     return 130 if s["interrupted"] else 0
+
+
+def _cmd_merge_datasets(a: argparse.Namespace) -> int:
+    from vividex_envs.lerobot.dataset import merge_datasets
+
+    s = merge_datasets(a.root, a.out, repo_id=a.repo_id, progress=lambda m: print(m, file=sys.stderr))
+    for src in s["sources"]:
+        print(f"{src['object'] or src['policy']}: {src['kept']} episodes of {src['attempts']} attempts")
+    print(f"{s['out']}: {s['episodes']} episodes, {s['frames']} frames")
+    return 0
 
 
 def _cmd_drop_sources(a: argparse.Namespace) -> int:

@@ -73,6 +73,7 @@ __all__ = [
     "drop_sources",
     "episode_sources",
     "load_journal",
+    "merge_datasets",
     "proprioception",
     "recover",
     "task_string",
@@ -316,6 +317,130 @@ def drop_sources(root: str | os.PathLike, out: str | os.PathLike, policies: Sequ
             "episodes_dropped": len(gone), "episodes": new_journal["episodes"], "frames": new_journal["frames"]}
 
 
+def merge_datasets(roots: Sequence[str | os.PathLike], out: str | os.PathLike, repo_id: str | None = None,
+                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Merge datasets written by ``collect`` (for example by one collector per core) into ``out``.
+
+    The parts must agree on features, fps and the collection settings (keep, success metric, stage,
+    video, fold_servo); a source policy in several parts (same policy and env kwargs) becomes one
+    source whose kept episodes and attempts add up. Parts with the same seed must not share a
+    source: their episodes would repeat. The merged journal records the parts (``merged_from``) and
+    each episode's source; it is not resumed by ``collect`` (collect into a new root and merge
+    again). The parts are not modified.
+
+    The episodes are written again with LeRobot's writer (``create``, ``add_frame``,
+    ``save_episode``, one ``finalize``; about 0.6 s an episode here), into one session, so the
+    merged dataset has few data files. LeRobot's ``aggregate_datasets`` would copy the parquet
+    files, but it cannot write the (N, C) point-cloud feature (lerobot 0.6.1: pandas hands pyarrow
+    nested object arrays, ``ArrowTypeError: Did not pass numpy.dtype object``).
+
+    Returns ``{"out", "repo_id", "episodes", "frames", "sources": [...]}``.
+    """
+    from lerobot.datasets import LeRobotDatasetMetadata
+
+    say = progress or (lambda _m: None)
+    roots = [Path(r).expanduser().resolve() for r in roots]
+    out = Path(out).expanduser().resolve()
+    if len(roots) < 2:
+        raise ValueError(f"give at least two datasets to merge, got {[str(r) for r in roots]}")
+    if out.exists():
+        raise FileExistsError(f"{out} exists; give a new directory for the merged dataset")
+    journals = []
+    for r in roots:
+        j = load_journal(r) if r.is_dir() else None
+        if j is None:
+            raise FileNotFoundError(f"{r}: no {JOURNAL}; not a dataset written by vividex collect")
+        if (r / _BACKUP).exists():
+            raise ValueError(f"{r} holds an interrupted commit ({_BACKUP}); run vividex collect on it once to "
+                             "roll it back, then merge")
+        if j["episodes"] == 0:
+            raise ValueError(f"{r} has no episode")
+        if j["settings"].get("video"):
+            raise ValueError(f"{r} holds rendered video (collect --video): merging such datasets is not supported")
+        journals.append(j)
+    first = journals[0]
+    for r, j in zip(roots[1:], journals[1:]):
+        if j["features"] != first["features"] or j["fps"] != first["fps"]:
+            raise ValueError(f"{r} has features {j['features']} at {j['fps']} fps; {roots[0]} has "
+                             f"{first['features']} at {first['fps']} fps")
+        for k in ("keep", "success_metric", "stage", "video", "fold_servo"):
+            if j["settings"].get(k) != first["settings"].get(k):
+                raise ValueError(f"{r} was collected with {k}={j['settings'].get(k)!r}, {roots[0]} with "
+                                 f"{k}={first['settings'].get(k)!r}")
+    keys: list[str] = []
+    merged: dict[str, dict[str, Any]] = {}
+    seeds_of: dict[str, list[tuple[Any, Path]]] = {}
+    per_episode: list[int] = []
+    for r, j in zip(roots, journals):
+        local = []
+        for src in j["sources"]:
+            key = json.dumps([src["policy"], src["env_kwargs"]], sort_keys=True, default=str)
+            seed = j["settings"].get("seed")
+            for other_seed, other_root in seeds_of.get(key, []):
+                if seed is not None and seed == other_seed:
+                    raise ValueError(f"{r} and {other_root} both collected {src['policy']!r} with seed {seed}: "
+                                     "their episodes would repeat; collect the parts with different --seed")
+            seeds_of.setdefault(key, []).append((seed, r))
+            if key not in merged:
+                keys.append(key)
+                merged[key] = {**src, "attempts": 0, "kept": 0}
+            merged[key]["attempts"] += int(src["attempts"])
+            merged[key]["kept"] += int(src["kept"])
+            local.append(keys.index(key))
+        per_episode += [local[i] for i in episode_sources(r, j)]
+    repo_id = repo_id or first["repo_id"]
+    staging = out.with_name(out.name + ".partial")
+    if staging.exists():
+        shutil.rmtree(staging)
+    say(f"merging {sum(j['episodes'] for j in journals)} episodes from {len(roots)} datasets")
+    _write_episodes_of(roots, journals, repo_id, staging, say)
+    meta = LeRobotDatasetMetadata(repo_id, root=staging)
+    if meta.total_episodes != len(per_episode):
+        raise RuntimeError(f"the merge gave {meta.total_episodes} episodes, the parts have {len(per_episode)}")
+    settings = {k: first["settings"].get(k) for k in ("keep", "success_metric", "stage", "video", "fold_servo")}
+    journal = {"format": _JOURNAL_FORMAT, "repo_id": repo_id, "settings": {"seed": None, **settings},
+               "sources": [merged[k] for k in keys], "episode_sources": per_episode,
+               "merged_from": [{"root": str(r), "repo_id": j["repo_id"], "seed": j["settings"].get("seed"),
+                                "episodes": j["episodes"],
+                                "sources": [{"policy": s["policy"], "attempts": s["attempts"], "kept": s["kept"]}
+                                            for s in j["sources"]]} for r, j in zip(roots, journals)],
+               "episodes": int(meta.total_episodes), "frames": int(meta.total_frames),
+               "files": _payload_files(staging), "features": first["features"], "fps": first["fps"]}
+    _write_json_atomic(staging / JOURNAL, journal)
+    os.replace(staging, out)
+    return {"out": str(out), "repo_id": repo_id, "episodes": journal["episodes"], "frames": journal["frames"],
+            "sources": journal["sources"]}
+
+
+def _write_episodes_of(roots: Sequence[Path], journals: Sequence[dict[str, Any]], repo_id: str, out: Path,
+                       say: Callable[[str], None]) -> None:
+    """Write every episode of the datasets at ``roots``, in order, into a new dataset at ``out``."""
+    from lerobot.datasets import LeRobotDataset
+
+    auto = {"timestamp", "frame_index", "episode_index", "index", "task_index"}
+    out_ds = None
+    try:
+        for r, j in zip(roots, journals):
+            part = LeRobotDataset(j["repo_id"], root=r)
+            feats = {k: v for k, v in part.meta.features.items() if k not in auto}
+            if out_ds is None:
+                out_ds = LeRobotDataset.create(repo_id, fps=part.meta.fps, features=feats, root=out,
+                                               robot_type=part.meta.robot_type, use_videos=False)
+            table = part.hf_dataset.with_format("numpy")
+            eps = part.meta.episodes
+            for e in range(part.meta.total_episodes):
+                a, b = int(eps["dataset_from_index"][e]), int(eps["dataset_to_index"][e])
+                cols = {k: np.asarray(table[k][a:b]) for k in feats}
+                task = eps["tasks"][e][0]
+                for i in range(b - a):
+                    out_ds.add_frame({**{k: cols[k][i].reshape(feats[k]["shape"]) for k in feats}, "task": task})
+                out_ds.save_episode()
+            say(f"{r}: {part.meta.total_episodes} episodes written")
+    finally:
+        if out_ds is not None:
+            out_ds.finalize()
+
+
 # ---------------------------------------------------------------------------------------- sources
 
 
@@ -518,6 +643,9 @@ def collect(
     if journal is not None:
         if journal["repo_id"] != repo_id:
             raise ValueError(f"{root} holds repo_id {journal['repo_id']!r}, not {repo_id!r}")
+        if journal.get("merged_from"):
+            raise ValueError(f"{root} was merged from {len(journal['merged_from'])} collections and is not "
+                             "resumed; collect into a new root and merge again")
         stored = [s["policy"] for s in journal["sources"]]
         settings = journal["settings"]
         settings.setdefault("fold_servo", False)  # journals before the option
