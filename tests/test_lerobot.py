@@ -250,6 +250,29 @@ def test_merge_datasets_joins_parallel_collections_of_one_source(tmp_path, small
         lrd.collect([], root=tmp_path / "m", repo_id="local/test", episodes=8, keep="all", seed=3)
 
 
+def test_episode_metadata_is_compacted_and_the_dataset_unchanged(tmp_path, small_dataset, monkeypatch):
+    """Once meta/episodes holds more than EPISODE_META_FILES_MAX files, a commit rewrites it as one
+    file: the dataset reads the same episodes and frames as one collected without it, and resumes."""
+    monkeypatch.setattr(lrd, "EPISODE_META_FILES_MAX", 2)
+    root = tmp_path / "ds"
+    with _built_in_env():
+        lrd.collect(["reference"], root=root, repo_id="local/test", episodes=4, keep="all", seed=3, point_cloud=CLOUD)
+    files = sorted((root / "meta" / "episodes").rglob("*.parquet"))
+    assert len(files) <= 2, files  # 4 commits, one file each, compacted at the third
+    a, b = LeRobotDataset("local/test", root=small_dataset), LeRobotDataset("local/test", root=root)
+    for col in ("episode_index", "tasks", "length", "dataset_from_index", "dataset_to_index", "data/file_index"):
+        assert list(a.meta.episodes[col]) == list(b.meta.episodes[col]), col
+    for key in ("action", "observation.point_cloud"):
+        np.testing.assert_array_equal(np.asarray(a.hf_dataset.with_format("numpy")[key][:]),
+                                      np.asarray(b.hf_dataset.with_format("numpy")[key][:]))
+    np.testing.assert_array_equal(a[150]["observation.point_cloud"].numpy(), b[150]["observation.point_cloud"].numpy())
+    with _built_in_env():
+        s = lrd.collect([], root=root, repo_id="local/test", episodes=6, keep="all", seed=3)
+    c = LeRobotDataset("local/test", root=root)
+    assert s["episodes"] == 6 and c.meta.total_episodes == 6 and list(c.meta.episodes["episode_index"]) == list(range(6))
+    assert len(c) == int(c.meta.episodes["dataset_to_index"][-1])
+
+
 _COLLECT_SCRIPT = """
 import sys
 from vividex_envs.lerobot.dataset import collect

@@ -779,6 +779,46 @@ def push_dataset(root: str | os.PathLike, repo_id: str, private: bool = False) -
     ds.push_to_hub(private=private, tags=["vividex", "dexterous-manipulation", "point-cloud"])
 
 
+#: ``_commit`` compacts ``meta/episodes`` once it holds more files than this (see ``_compact_episode_metadata``).
+EPISODE_META_FILES_MAX = 32
+
+
+def _compact_episode_metadata(root: Path) -> bool:
+    """Rewrite ``meta/episodes/`` as one parquet file; True if it held more than one.
+
+    Each commit's ``finalize`` closes LeRobot's episodes-metadata writer, so every kept episode adds
+    a file there, and ``LeRobotDataset.resume`` reads them all back: without this the commit grows
+    from about 1 s to about 20 s at 750 episodes (``benchmarks/commit_growth.py``). The rows are
+    kept as they are but for their ``meta/episodes/chunk_index`` and ``file_index`` (now 0, 0); the
+    data files are not touched. Runs inside a commit, so a crash is rolled back with ``meta/``.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    folder = root / "meta" / "episodes"
+    files = sorted(folder.rglob("*.parquet"))
+    if len(files) <= 1:
+        return False
+    table = pa.concat_tables([pq.read_table(f) for f in files], promote_options="default")
+    table = table.sort_by("episode_index")
+    for col in ("meta/episodes/chunk_index", "meta/episodes/file_index"):
+        if col in table.column_names:
+            i = table.column_names.index(col)
+            table = table.set_column(i, table.schema.field(i), pa.array(np.zeros(table.num_rows, dtype=np.int64),
+                                                                       type=table.schema.field(i).type))
+    target = folder / "chunk-000" / "file-000.parquet"
+    tmp = target.with_name(target.name + ".tmp")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(table, tmp)
+    for f in files:
+        f.unlink()
+    for d in sorted(folder.glob("chunk-*"), reverse=True):
+        if d != target.parent and not any(d.iterdir()):
+            d.rmdir()
+    os.replace(tmp, target)
+    return True
+
+
 def _jsonable(feats: dict) -> dict:
     return json.loads(json.dumps({k: {**v, "shape": list(v["shape"])} for k, v in feats.items()}))
 
@@ -808,6 +848,8 @@ def _commit(LeRobotDataset, root: Path, staging: Path, repo_id: str, fps: int, f
         ds.save_episode()
     finally:
         ds.finalize()
+    if len(list((target / "meta" / "episodes").rglob("*.parquet"))) > EPISODE_META_FILES_MAX:
+        _compact_episode_metadata(target)
     journal["episodes"] += 1
     journal["frames"] += len(frames)
     journal["files"] = _payload_files(target)
