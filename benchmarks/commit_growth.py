@@ -14,7 +14,7 @@ LeRobot's writer in one session (``create``, the same episodes with ``add_frame`
 ``save_episode``, one ``finalize``), what ``vividex merge-datasets`` uses. The last line is
 ``ratio_commit_vs_one_session: X`` (the median of our seconds per episode / the peer's).
 
-    PYTHONPATH=. .venv/bin/python benchmarks/commit_growth.py --root data/lr-allegro-unified15-512
+    PYTHONPATH=. .venv/bin/python benchmarks/commit_growth.py --root data/lr-allegro-unified15-512 [--no-compact]
 """
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", required=True, help="a dataset written by vividex collect")
     ap.add_argument("--commits", type=int, default=3, help="commits to time (default 3)")
+    ap.add_argument("--no-compact", action="store_true",
+                    help="commit without the compaction of meta/episodes (the collector before it)")
     a = ap.parse_args()
 
     import numpy as np
@@ -40,6 +42,8 @@ def main() -> None:
 
     from vividex_envs.lerobot import dataset as lrd
 
+    if a.no_compact:
+        lrd.EPISODE_META_FILES_MAX = 10**9
     root = Path(a.root).resolve()
     journal = lrd.load_journal(root)
     if journal is None:
