@@ -250,6 +250,17 @@ def episode_sources(root: str | os.PathLike, journal: dict[str, Any] | None = No
     return order
 
 
+def _finished_journal(root: Path, then: str) -> dict[str, Any]:
+    """The journal of a dataset that ``collect`` wrote and no interrupted commit is left in."""
+    journal = load_journal(root) if root.is_dir() else None
+    if journal is None:
+        raise FileNotFoundError(f"{root}: no {JOURNAL}; not a dataset written by vividex collect")
+    if (root / _BACKUP).exists():
+        raise ValueError(f"{root} holds an interrupted commit ({_BACKUP}); run vividex collect on it once to "
+                         f"roll it back, then {then}")
+    return journal
+
+
 def drop_sources(root: str | os.PathLike, out: str | os.PathLike, policies: Sequence[str],
                  progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Copy the dataset at ``root`` to ``out`` without the episodes of the given source policies.
@@ -268,12 +279,7 @@ def drop_sources(root: str | os.PathLike, out: str | os.PathLike, policies: Sequ
 
     say = progress or (lambda _m: None)
     root, out = Path(root).expanduser().resolve(), Path(out).expanduser().resolve()
-    journal = load_journal(root) if root.is_dir() else None
-    if journal is None:
-        raise FileNotFoundError(f"{root}: no {JOURNAL}; not a dataset written by vividex collect")
-    if (root / _BACKUP).exists():
-        raise ValueError(f"{root} holds an interrupted commit ({_BACKUP}); run vividex collect on it once to "
-                         "roll it back, then drop sources")
+    journal = _finished_journal(root, "drop sources")
     if out.exists():
         raise FileExistsError(f"{out} exists; give a new directory for the copy")
     if not policies:
@@ -347,12 +353,7 @@ def merge_datasets(roots: Sequence[str | os.PathLike], out: str | os.PathLike, r
         raise FileExistsError(f"{out} exists; give a new directory for the merged dataset")
     journals = []
     for r in roots:
-        j = load_journal(r) if r.is_dir() else None
-        if j is None:
-            raise FileNotFoundError(f"{r}: no {JOURNAL}; not a dataset written by vividex collect")
-        if (r / _BACKUP).exists():
-            raise ValueError(f"{r} holds an interrupted commit ({_BACKUP}); run vividex collect on it once to "
-                             "roll it back, then merge")
+        j = _finished_journal(r, "merge")
         if j["episodes"] == 0:
             raise ValueError(f"{r} has no episode")
         if j["settings"].get("video"):
