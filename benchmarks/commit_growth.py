@@ -37,7 +37,6 @@ def main() -> None:
                     help="commit without the compaction of meta/episodes (the collector before it)")
     a = ap.parse_args()
 
-    import numpy as np
     from lerobot.datasets import LeRobotDataset
 
     from vividex_envs.lerobot import dataset as lrd
@@ -49,16 +48,8 @@ def main() -> None:
     if journal is None:
         raise SystemExit(f"{root}: no {lrd.JOURNAL}; not a dataset written by vividex collect")
     src = LeRobotDataset(journal["repo_id"], root=root)
-    auto = {"timestamp", "frame_index", "episode_index", "index", "task_index"}
-    feats = {k: v for k, v in src.meta.features.items() if k not in auto}
-    table = src.hf_dataset.with_format("numpy")
-    eps = src.meta.episodes
-    episodes = []
-    for e in range(a.commits):
-        lo, hi = int(eps["dataset_from_index"][e]), int(eps["dataset_to_index"][e])
-        cols = {k: np.asarray(table[k][lo:hi]) for k in feats}
-        episodes.append(([{k: cols[k][i].reshape(feats[k]["shape"]) for k in feats} for i in range(hi - lo)],
-                         eps["tasks"][e][0]))
+    feats = lrd.written_features(src)
+    episodes = [lrd.episode_frames(src, e) for e in range(a.commits)]
     n_files = len(list((root / "data").rglob("*.parquet")))
     print(f"dataset: {journal['episodes']} episodes, {n_files} data files, {journal['frames']} frames")
 

@@ -335,7 +335,7 @@ def merge_datasets(roots: Sequence[str | os.PathLike], out: str | os.PathLike, r
     again). The parts are not modified.
 
     The episodes are written again with LeRobot's writer (``create``, ``add_frame``,
-    ``save_episode``, one ``finalize``; about 0.6 s an episode here), into one session, so the
+    ``save_episode``, one ``finalize``; 0.32 s an episode here, docs/lerobot.md), into one session, so the
     merged dataset has few data files. LeRobot's ``aggregate_datasets`` would copy the parquet
     files, but it cannot write the (N, C) point-cloud feature (lerobot 0.6.1: pandas hands pyarrow
     nested object arrays, ``ArrowTypeError: Did not pass numpy.dtype object``).
@@ -413,28 +413,42 @@ def merge_datasets(roots: Sequence[str | os.PathLike], out: str | os.PathLike, r
             "sources": journal["sources"]}
 
 
+_AUTO_FEATURES = frozenset({"timestamp", "frame_index", "episode_index", "index", "task_index"})
+
+
+def written_features(ds: Any) -> dict[str, Any]:
+    """The features of a ``LeRobotDataset`` that ``add_frame`` takes (LeRobot adds the rest itself)."""
+    return {k: v for k, v in ds.meta.features.items() if k not in _AUTO_FEATURES}
+
+
+def episode_frames(ds: Any, episode: int) -> tuple[list[dict[str, np.ndarray]], str]:
+    """Episode ``episode`` of a ``LeRobotDataset`` as ``add_frame`` dicts (without the task) and its task."""
+    feats = written_features(ds)
+    eps = ds.meta.episodes
+    lo, hi = int(eps["dataset_from_index"][episode]), int(eps["dataset_to_index"][episode])
+    table = ds.hf_dataset.with_format("numpy")
+    cols = {k: np.asarray(table[k][lo:hi]) for k in feats}
+    frames = [{k: cols[k][i].reshape(feats[k]["shape"]) for k in feats} for i in range(hi - lo)]
+    return frames, eps["tasks"][episode][0]
+
+
 def _write_episodes_of(roots: Sequence[Path], journals: Sequence[dict[str, Any]], repo_id: str, out: Path,
                        say: Callable[[str], None]) -> None:
     """Write every episode of the datasets at ``roots``, in order, into a new dataset at ``out``."""
     from lerobot.datasets import LeRobotDataset
 
-    auto = {"timestamp", "frame_index", "episode_index", "index", "task_index"}
     out_ds = None
     try:
         for r, j in zip(roots, journals):
             part = LeRobotDataset(j["repo_id"], root=r)
-            feats = {k: v for k, v in part.meta.features.items() if k not in auto}
+            feats = written_features(part)
             if out_ds is None:
                 out_ds = LeRobotDataset.create(repo_id, fps=part.meta.fps, features=feats, root=out,
                                                robot_type=part.meta.robot_type, use_videos=False)
-            table = part.hf_dataset.with_format("numpy")
-            eps = part.meta.episodes
             for e in range(part.meta.total_episodes):
-                a, b = int(eps["dataset_from_index"][e]), int(eps["dataset_to_index"][e])
-                cols = {k: np.asarray(table[k][a:b]) for k in feats}
-                task = eps["tasks"][e][0]
-                for i in range(b - a):
-                    out_ds.add_frame({**{k: cols[k][i].reshape(feats[k]["shape"]) for k in feats}, "task": task})
+                frames, task = episode_frames(part, e)
+                for f in frames:
+                    out_ds.add_frame({**f, "task": task})
                 out_ds.save_episode()
             say(f"{r}: {part.meta.total_episodes} episodes written")
     finally:
