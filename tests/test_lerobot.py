@@ -640,3 +640,38 @@ def test_evaluate_sources_writes_one_row_per_sequence_and_the_mean(tmp_path, all
     assert "mean of 1" in (out / "summary.md").read_text()
     # A PPO zip has no sources: the flag is refused with the path in the message.
     assert main(["evaluate", "reference", "--sources", "--episodes", "1"]) == 2
+
+
+def test_cloud_augmentation_moves_every_frame_channel_with_the_world_points(tmp_path, all_frame_dataset):
+    from vividex_envs.lerobot.augment import PAD_POINT, CloudAugmentation
+
+    ds = LeRobotDataset("local/all", root=all_frame_dataset)
+    cloud = np.stack([np.asarray(ds.hf_dataset[i]["observation.point_cloud"], dtype=np.float32) for i in (0, 5, 40)])
+    cloud[:, -3:] = np.concatenate([PAD_POINT, np.full(21, 7.0, np.float32)])  # padding rows stay as they are
+    rng = np.random.default_rng(0)
+    out = CloudAugmentation(jitter=0.004, frame="all")(cloud, rng)
+    assert out.shape == cloud.shape
+    np.testing.assert_array_equal(out[:, -3:], cloud[:, -3:])
+    moved = out[:, :-3, :3] - cloud[:, :-3, :3]
+    assert 0.0035 < moved.std() < 0.0045
+    np.testing.assert_allclose(out[:, :-3, 3:6] - out[:, :-3, :3], cloud[:, :-3, 3:6] - cloud[:, :-3, :3], atol=1e-6)
+    for k in range(6, 24, 3):  # each hand block is still one rigid transform of the (new) world points
+        for m in range(len(cloud)):
+            p, q, q0 = out[m, :-3, :3], out[m, :-3, k:k + 3], cloud[m, :-3, k:k + 3]
+            r, *_ = np.linalg.lstsq(np.c_[cloud[m, :-3, :3], np.ones(len(p))], q0, rcond=None)
+            np.testing.assert_allclose(r[:3].T @ r[:3], np.eye(3), atol=1e-4)
+            np.testing.assert_allclose(p @ r[:3] + r[3], q, atol=2e-5)
+            assert np.abs(q - q0).max() > 1e-3
+    again = CloudAugmentation(jitter=0.004, frame="all")(cloud, np.random.default_rng(0))
+    np.testing.assert_array_equal(again, out)
+    sub = CloudAugmentation(resample=True, frame="all")(cloud, rng)
+    for m in range(len(cloud)):
+        rows = {r.tobytes() for r in cloud[m]}
+        assert all(r.tobytes() in rows for r in sub[m]) and len({r.tobytes() for r in sub[m]}) < len(rows)
+    with pytest.raises(ValueError, match="jitter.*-0.1"):
+        CloudAugmentation(jitter=-0.1)
+    with pytest.raises(ValueError, match="frame='target'.*24 channels"):
+        CloudAugmentation(jitter=0.01, frame="target")(cloud, rng)
+    s = train_visual(all_frame_dataset, tmp_path / "aug", policy_type="vividex_pointnet_bc", steps=2, batch_size=4,
+                     cloud_jitter=0.004, cloud_resample=True)
+    assert s["augmentation"] == {"jitter": 0.004, "resample": True, "frame": "all"}

@@ -104,6 +104,11 @@ def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
     t.add_argument("--cloud-frame", choices=("world", "target", "hand", "all"), default=None,
                    help="train on these frame features of a dataset collected with --frame all "
                         "(the Table V variants from one dataset)")
+    t.add_argument("--cloud-jitter", type=float, default=0.0, metavar="M",
+                   help="training-time Gaussian noise (m) on the visible points, every frame channel moved "
+                        "consistently (default 0: off)")
+    t.add_argument("--cloud-resample", action="store_true",
+                   help="training-time redraw of each cloud's points with replacement (a random sub-cloud)")
     t.add_argument("--threads", type=positive_int, default=1,
                    help="torch threads (default 1; 2 on an idle 2-core machine: docs/lerobot.md \"Measured\")")
     t.add_argument("--log-every", type=positive_int, default=50)
@@ -162,6 +167,8 @@ def _cmd_train_visual(a: argparse.Namespace) -> int:
     from vividex_envs.lerobot.train import run_lerobot_train, train_visual
 
     if a.engine == "lerobot":
+        if a.cloud_jitter or a.cloud_resample:
+            raise ValueError("--cloud-jitter / --cloud-resample are applied by the 'vividex' engine only")
         from vividex_envs.lerobot.dataset import load_journal
 
         extra = [x for x in a.lerobot_args if x != "--"]
@@ -186,7 +193,8 @@ def _cmd_train_visual(a: argparse.Namespace) -> int:
     s = train_visual(a.dataset, a.out, policy_type=a.policy, steps=a.steps, batch_size=a.batch_size, seed=a.seed,
                      repo_id=a.repo_id, overrides=a.policy_kwargs, device=a.device, log_every=a.log_every,
                      save_every=a.save_every, progress=lambda m: print(m, file=sys.stderr),
-                     cloud_frame=a.cloud_frame, torch_threads=a.threads)
+                     cloud_frame=a.cloud_frame, torch_threads=a.threads, cloud_jitter=a.cloud_jitter,
+                     cloud_resample=a.cloud_resample)
     print(f"{a.policy}: {s['steps']} steps, loss {s['first_loss']:.4f} -> {s['last_loss']:.4f}, "
           f"{s['step_s']:.3f} s/step; checkpoint {s['checkpoint']}")
     return 0

@@ -117,6 +117,13 @@ def _frame_channels(meta, journal: dict, frame: str) -> tuple[int, ...]:
     return cloud_frame_channels(frame, int(ft["shape"][-1]))
 
 
+def _collected_frame(journal: dict) -> str:
+    """The point-cloud frame every source of a dataset was collected with (``"world"`` if unset)."""
+    frames = {((s.get("env_kwargs") or {}).get("point_cloud") or {}).get("frame", "world")
+              for s in journal.get("sources", [])}
+    return frames.pop() if len(frames) == 1 else "world"
+
+
 def _to_torch(batch: dict[str, np.ndarray]):
     import torch
 
@@ -139,6 +146,8 @@ def train_visual(
     torch_threads: int | None = 1,
     progress: Callable[[str], None] | None = None,
     cloud_frame: str | None = None,
+    cloud_jitter: float = 0.0,
+    cloud_resample: bool = False,
 ) -> dict[str, Any]:
     """Train ``policy_type`` on the dataset at ``dataset_root``; checkpoints under ``out_dir``.
 
@@ -147,11 +156,14 @@ def train_visual(
     defaults to 1: on this 2-core machine, shared, 2 threads made a step 6x slower (docs/lerobot.md).
     ``cloud_frame`` (``"world"``, ``"target"``, ``"hand"``, ``"all"``): train on those frame features
     of a dataset collected with ``frame="all"`` (sets the policy's ``point_cloud_channels``).
+    ``cloud_jitter`` (m) and ``cloud_resample``: training-time augmentation of the clouds
+    (``augment.CloudAugmentation``), recorded in ``train_summary.json``.
     """
     import torch
     from lerobot.datasets import LeRobotDataset
 
-    from vividex_envs.lerobot.dataset import load_journal
+    from vividex_envs.lerobot.augment import CloudAugmentation
+    from vividex_envs.lerobot.dataset import CLOUD_KEY, load_journal
 
     say = progress or (lambda _m: None)
     root = Path(dataset_root).expanduser().resolve()
@@ -167,6 +179,7 @@ def train_visual(
     if torch_threads:
         torch.set_num_threads(int(torch_threads))
 
+    augment = CloudAugmentation(float(cloud_jitter), bool(cloud_resample), _collected_frame(journal))
     ds = LeRobotDataset(repo_id, root=root)
     if cloud_frame is not None:
         overrides = {**(overrides or {}), "point_cloud_channels": _frame_channels(ds.meta, journal, cloud_frame)}
@@ -176,6 +189,8 @@ def train_visual(
     n_obs = cfg.n_obs_steps if policy_type.startswith("vividex_dp3") else None
     horizon = cfg.horizon if policy_type.startswith("vividex_dp3") else None
     sampler = WindowSampler(ds, obs_keys, n_obs, horizon)
+    if augment.active and CLOUD_KEY not in sampler.obs:
+        raise ValueError(f"cloud_jitter / cloud_resample need {CLOUD_KEY!r} among the policy inputs {obs_keys}")
     opt_cfg = cfg.get_optimizer_preset()
     optimizer = opt_cfg.build(policy.get_optim_params())
     sched_cfg = cfg.get_scheduler_preset()
@@ -189,7 +204,10 @@ def train_visual(
     save_every = int(save_every) if save_every else int(steps)
     ckpt = None
     for step in range(1, int(steps) + 1):
-        batch = pre(_to_torch(sampler.sample(rng, int(batch_size))))
+        raw = sampler.sample(rng, int(batch_size))
+        if augment.active:
+            raw[CLOUD_KEY] = augment(raw[CLOUD_KEY], rng)
+        batch = pre(_to_torch(raw))
         loss, _ = policy.forward(batch)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -209,7 +227,8 @@ def train_visual(
     dt = time.perf_counter() - t0
     summary = {"out_dir": str(out), "checkpoint": str(ckpt), "policy_type": policy_type, "steps": int(steps),
                "batch_size": int(batch_size), "losses": losses, "first_loss": losses[0][1],
-               "last_loss": losses[-1][1], "seconds": dt, "step_s": dt / int(steps), "frames": len(sampler)}
+               "last_loss": losses[-1][1], "seconds": dt, "step_s": dt / int(steps), "frames": len(sampler),
+               "seed": int(seed), "cloud_frame": cloud_frame, "augmentation": augment.to_dict()}
     (out / "train_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
