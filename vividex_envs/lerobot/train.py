@@ -109,19 +109,17 @@ def _frame_channels(meta, journal: dict, frame: str) -> tuple[int, ...]:
     ft = meta.features.get(CLOUD_KEY)
     if ft is None:
         raise ValueError(f"cloud_frame={frame!r}: the dataset has no {CLOUD_KEY!r} (collected with --state-only?)")
-    frames = {((s.get("env_kwargs") or {}).get("point_cloud") or {}).get("frame", "world")
-              for s in journal.get("sources", [])}
+    frames = _collected_frames(journal)
     if frames != {"all"}:
         raise ValueError(f"cloud_frame={frame!r} selects channels of frame='all' clouds; this dataset's "
                          f"sources were collected with frame {sorted(frames)}")
     return cloud_frame_channels(frame, int(ft["shape"][-1]))
 
 
-def _collected_frame(journal: dict) -> str:
-    """The point-cloud frame every source of a dataset was collected with (``"world"`` if unset)."""
-    frames = {((s.get("env_kwargs") or {}).get("point_cloud") or {}).get("frame", "world")
-              for s in journal.get("sources", [])}
-    return frames.pop() if len(frames) == 1 else "world"
+def _collected_frames(journal: dict) -> set[str]:
+    """The point-cloud frames the sources of a dataset were collected with (``"world"`` where unset)."""
+    return {((s.get("env_kwargs") or {}).get("point_cloud") or {}).get("frame", "world")
+            for s in journal.get("sources", [])}
 
 
 def _to_torch(batch: dict[str, np.ndarray]):
@@ -179,7 +177,10 @@ def train_visual(
     if torch_threads:
         torch.set_num_threads(int(torch_threads))
 
-    augment = CloudAugmentation(float(cloud_jitter), bool(cloud_resample), _collected_frame(journal))
+    frames = _collected_frames(journal) or {"world"}
+    if (cloud_jitter or cloud_resample) and len(frames) != 1:
+        raise ValueError(f"cloud_jitter / cloud_resample need one cloud frame; the sources were collected with {sorted(frames)}")
+    augment = CloudAugmentation(float(cloud_jitter), bool(cloud_resample), min(frames))
     ds = LeRobotDataset(repo_id, root=root)
     if cloud_frame is not None:
         overrides = {**(overrides or {}), "point_cloud_channels": _frame_channels(ds.meta, journal, cloud_frame)}
