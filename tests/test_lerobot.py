@@ -27,7 +27,7 @@ from lerobot.datasets import LeRobotDataset  # noqa: E402
 
 from vividex_envs.lerobot import dataset as lrd  # noqa: E402
 from vividex_envs.lerobot.evaluate import evaluate_lerobot, load_lerobot_policy  # noqa: E402
-from vividex_envs.lerobot.train import train_visual  # noqa: E402
+from vividex_envs.lerobot.train import resume_visual, train_visual  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 #: A small UNet so that the training tests stay cheap on 2 shared cores.
@@ -503,6 +503,66 @@ def test_training_lowers_the_loss_and_the_checkpoint_reloads(tmp_path, small_dat
     obs = {"observation.state": torch.zeros(60), "observation.point_cloud": torch.zeros(1, 256, 6)}
     a = post(policy.select_action(pre(obs)))
     assert tuple(a.shape) == (1, 30)
+
+
+def _weights(run: Path) -> dict:
+    from safetensors.torch import load_file
+
+    return load_file(str(run / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"))
+
+
+def test_interrupted_training_saves_its_last_step_and_resume_gives_the_uninterrupted_weights(tmp_path, small_dataset):
+    """DP3 (cosine scheduler, diffusion noise from torch's RNG): stopped by Ctrl-C after step 2 of
+    4 and resumed, it ends with the weights and losses of the run that was never stopped."""
+    kw = dict(policy_type="vividex_dp3_cpu", steps=4, batch_size=4, overrides=TINY, log_every=1, seed=2)
+    whole = train_visual(small_dataset, tmp_path / "whole", **kw)
+
+    def stop_at_step_2(msg: str) -> None:
+        if msg.startswith("step 2/"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_visual(small_dataset, tmp_path / "cut", progress=stop_at_step_2, **kw)
+    cut = tmp_path / "cut"
+    assert os.readlink(cut / "checkpoints" / "last") == "000002"
+    state = json.loads((cut / "checkpoints" / "000002" / "training_state" / "vividex_state.json").read_text())
+    assert state["step"] == 2 and [s for s, _ in state["losses"]] == [1, 2]
+    res = resume_visual(cut)
+    assert res["resumed_from_step"] == 2 and res["steps"] == 4
+    a, b = _weights(tmp_path / "whole"), _weights(cut)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert res["losses"] == whole["losses"]
+    # The run is done: resuming it again asks for more steps; a fresh run refuses its directory.
+    with pytest.raises(ValueError, match="at step 4"):
+        resume_visual(cut)
+    with pytest.raises(FileExistsError, match="--resume"):
+        train_visual(small_dataset, cut, **kw)
+
+
+def test_resume_extends_a_run_and_refuses_other_settings(tmp_path, small_dataset, capsys):
+    from vividex_envs.cli import main
+
+    kw = dict(policy_type="vividex_pointnet_bc", batch_size=4, log_every=1, seed=1)
+    train_visual(small_dataset, tmp_path / "six", steps=6, **kw)
+    train_visual(small_dataset, tmp_path / "three", steps=3, **kw)
+    # BC has no scheduler, so 3 steps then 3 more are the 6-step run.
+    assert main(["train-visual", "--resume", "--out", str(tmp_path / "three"), "--steps", "6",
+                 "--dataset", str(small_dataset)]) == 0
+    a, b = _weights(tmp_path / "six"), _weights(tmp_path / "three")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert sorted(os.listdir(tmp_path / "three" / "checkpoints")) == ["000003", "000006", "last"]
+    capsys.readouterr()
+    assert main(["train-visual", "--resume", "--out", str(tmp_path / "three"), "--steps", "8", "--seed", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "seed=5 differs from the run's 1" in err and "train_args.json" in err
+    with pytest.raises(FileNotFoundError, match="train_args.json"):
+        resume_visual(tmp_path / "nothing_here")
+    # A checkpoint without a training state (written before resume existed) is named.
+    import shutil
+
+    shutil.rmtree(tmp_path / "six" / "checkpoints" / "000006" / "training_state")
+    with pytest.raises(FileNotFoundError, match="vividex_state.json"):
+        resume_visual(tmp_path / "six", steps=8)
 
 
 def test_evaluate_respects_action_chunks(tmp_path, small_dataset, monkeypatch):

@@ -87,31 +87,37 @@ def add_commands(sub, positive_int, nonneg_int, json_dict) -> None:
     t = sub.add_parser(
         "train-visual", help="train a LeRobot point-cloud policy on a collected dataset",
         description="Train vividex_dp3 / vividex_dp3_cpu / vividex_pointnet_bc on a dataset written by "
-                    "'vividex collect'. Checkpoints in LeRobot's layout: OUT/checkpoints/<step>/pretrained_model. "
+                    "'vividex collect'. Checkpoints in LeRobot's layout: OUT/checkpoints/<step>/pretrained_model "
+                    "and training_state/. --resume --out OUT continues a run from its last checkpoint "
+                    "(Ctrl-C saves the last finished step). "
                     "With --engine lerobot, the arguments after '--' go to lerobot-train.",
     )
-    t.add_argument("--dataset", required=True, help="dataset root written by vividex collect")
+    t.add_argument("--dataset", default=None, help="dataset root written by vividex collect (required unless --resume)")
     t.add_argument("--repo-id", default=None, help="default: the dataset's own")
-    t.add_argument("--policy", default="vividex_dp3_cpu",
-                   choices=("vividex_dp3", "vividex_dp3_cpu", "vividex_pointnet_bc"))
-    t.add_argument("--steps", type=positive_int, default=1000)
-    t.add_argument("--batch-size", type=positive_int, default=64)
+    t.add_argument("--policy", default=None, choices=("vividex_dp3", "vividex_dp3_cpu", "vividex_pointnet_bc"),
+                   help="default vividex_dp3_cpu")
+    t.add_argument("--steps", type=positive_int, default=None,
+                   help="training steps in all (default 1000; on --resume: the run's own total)")
+    t.add_argument("--batch-size", type=positive_int, default=None, help="default 64")
     t.add_argument("--out", required=True, help="output directory")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--resume", action="store_true",
+                   help="continue the run in OUT from checkpoints/last up to --steps; the settings are the run's "
+                        "(OUT/train_args.json), and any given here must match them")
+    t.add_argument("--seed", type=int, default=None, help="default 0")
     t.add_argument("--device", default="cpu")
     t.add_argument("--policy-kwargs", type=json_dict, default=None,
                    help="policy config overrides as JSON, e.g. '{\"down_dims\": [128, 256, 512]}'")
     t.add_argument("--cloud-frame", choices=("world", "target", "hand", "all"), default=None,
                    help="train on these frame features of a dataset collected with --frame all "
                         "(the Table V variants from one dataset)")
-    t.add_argument("--cloud-jitter", type=float, default=0.0, metavar="M",
+    t.add_argument("--cloud-jitter", type=float, default=None, metavar="M",
                    help="training-time Gaussian noise (m) on the visible points, every frame channel moved "
                         "consistently (default 0: off)")
-    t.add_argument("--cloud-resample", action="store_true",
+    t.add_argument("--cloud-resample", action="store_true", default=None,
                    help="training-time redraw of each cloud's points with replacement (a random sub-cloud)")
     t.add_argument("--threads", type=positive_int, default=1,
                    help="torch threads (default 1; 2 on an idle 2-core machine: docs/lerobot.md \"Measured\")")
-    t.add_argument("--log-every", type=positive_int, default=50)
+    t.add_argument("--log-every", type=positive_int, default=None, help="default 50")
     t.add_argument("--save-every", type=positive_int, default=None, help="steps between checkpoints (default: end)")
     t.add_argument("--engine", choices=("vividex", "lerobot"), default="vividex",
                    help="'vividex' (in-memory windows, fast on CPU) or 'lerobot' (lerobot-train)")
@@ -163,9 +169,33 @@ def _cmd_drop_sources(a: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_train_visual(a: argparse.Namespace) -> int:
-    from vividex_envs.lerobot.train import run_lerobot_train, train_visual
+#: ``vividex train-visual`` flags that are training settings: (attribute, default, train_args.json key).
+_TRAIN_SETTINGS = (("dataset", None, "dataset_root"), ("repo_id", None, "repo_id"),
+                   ("policy", "vividex_dp3_cpu", "policy_type"), ("batch_size", 64, "batch_size"), ("seed", 0, "seed"),
+                   ("policy_kwargs", None, "overrides"), ("log_every", 50, "log_every"), ("save_every", None, "save_every"),
+                   ("cloud_frame", None, "cloud_frame"), ("cloud_jitter", 0.0, "cloud_jitter"),
+                   ("cloud_resample", False, "cloud_resample"))
 
+
+def _cmd_train_visual(a: argparse.Namespace) -> int:
+    from vividex_envs.lerobot.train import resume_visual, run_lerobot_train, train_visual
+
+    say = lambda m: print(m, file=sys.stderr)  # noqa: E731
+    if a.resume:
+        if a.engine != "vividex":
+            raise ValueError("--resume continues runs of the 'vividex' engine (lerobot-train has its own --resume)")
+        given = {key: getattr(a, attr) for attr, _default, key in _TRAIN_SETTINGS}
+        s = resume_visual(a.out, steps=a.steps, device=a.device, torch_threads=a.threads, progress=say, expect=given)
+        print(f"{s['policy_type']}: resumed at step {s['resumed_from_step']}, {s['steps']} steps, "
+              f"loss {s['first_loss']:.4f} -> {s['last_loss']:.4f}; checkpoint {s['checkpoint']}")
+        return 0
+    for attr, default, _key in _TRAIN_SETTINGS:
+        if getattr(a, attr) is None:
+            setattr(a, attr, default)
+    if a.steps is None:
+        a.steps = 1000
+    if a.dataset is None:
+        raise ValueError("train-visual needs --dataset (or --resume --out RUN)")
     if a.engine == "lerobot":
         if a.cloud_jitter or a.cloud_resample:
             raise ValueError("--cloud-jitter / --cloud-resample are applied by the 'vividex' engine only")
@@ -192,7 +222,7 @@ def _cmd_train_visual(a: argparse.Namespace) -> int:
         raise ValueError(f"extra arguments {a.lerobot_args} need --engine lerobot")
     s = train_visual(a.dataset, a.out, policy_type=a.policy, steps=a.steps, batch_size=a.batch_size, seed=a.seed,
                      repo_id=a.repo_id, overrides=a.policy_kwargs, device=a.device, log_every=a.log_every,
-                     save_every=a.save_every, progress=lambda m: print(m, file=sys.stderr),
+                     save_every=a.save_every, progress=say,
                      cloud_frame=a.cloud_frame, torch_threads=a.threads, cloud_jitter=a.cloud_jitter,
                      cloud_resample=a.cloud_resample)
     print(f"{a.policy}: {s['steps']} steps, loss {s['first_loss']:.4f} -> {s['last_loss']:.4f}, "

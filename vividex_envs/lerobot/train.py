@@ -30,7 +30,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-__all__ = ["WindowSampler", "make_policy_for_dataset", "run_lerobot_train", "train_visual"]
+__all__ = ["WindowSampler", "make_policy_for_dataset", "resume_visual", "run_lerobot_train", "train_visual"]
 
 
 class WindowSampler:
@@ -156,34 +156,107 @@ def train_visual(
     of a dataset collected with ``frame="all"`` (sets the policy's ``point_cloud_channels``).
     ``cloud_jitter`` (m) and ``cloud_resample``: training-time augmentation of the clouds
     (``augment.CloudAugmentation``), recorded in ``train_summary.json``.
+
+    The settings are written to ``OUT/train_args.json`` and every checkpoint carries its
+    ``training_state/`` (LeRobot's optimiser, scheduler and RNG files plus ``vividex_state.json``:
+    the batch sampler's generator and the losses so far), so ``resume_visual`` continues the run
+    exactly. Stopped by Ctrl-C or an error between two updates, the run first saves the last
+    finished step.
     """
+    root = Path(dataset_root).expanduser().resolve()
+    out = Path(out_dir).expanduser()
+    if (out / "checkpoints").exists():
+        raise FileExistsError(f"{out} already holds checkpoints; choose another --out, or continue it with --resume")
+    if int(steps) <= 0 or int(batch_size) <= 0:
+        raise ValueError(f"steps and batch_size must be positive, got {steps!r}, {batch_size!r}")
+    settings = {"dataset_root": str(root), "repo_id": repo_id, "policy_type": policy_type, "steps": int(steps),
+                "batch_size": int(batch_size), "seed": int(seed), "overrides": overrides or None,
+                "log_every": int(log_every), "save_every": int(save_every) if save_every else None,
+                "cloud_frame": cloud_frame, "cloud_jitter": float(cloud_jitter), "cloud_resample": bool(cloud_resample)}
+    return _train(out, settings, device=device, torch_threads=torch_threads, progress=progress, resume_from=None)
+
+
+#: ``OUT/train_args.json``: the settings of a ``train_visual`` run, read back by ``resume_visual``.
+RUN_SETTINGS = "train_args.json"
+#: ``<checkpoint>/training_state/vividex_state.json``: what LeRobot's training state does not hold.
+RESUME_STATE = "vividex_state.json"
+
+
+def resume_visual(
+    out_dir: str | os.PathLike,
+    *,
+    steps: int | None = None,
+    device: str = "cpu",
+    torch_threads: int | None = 1,
+    progress: Callable[[str], None] | None = None,
+    expect: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Continue the ``train_visual`` run in ``out_dir`` from ``checkpoints/last`` up to ``steps`` in all.
+
+    ``steps`` defaults to the run's own total: a run stopped early and resumed gives the weights of
+    the run that was never stopped, bit for bit. A larger total extends it (a scheduler, as DP3's
+    cosine, then plans its remaining steps for the new total). ``expect``: settings the caller
+    names (``dataset_root``, ``seed``, ...); any that differ from the run's raise ``ValueError``.
+    """
+    out = Path(out_dir).expanduser()
+    settings_path = out / RUN_SETTINGS
+    if not settings_path.is_file():
+        raise FileNotFoundError(f"{settings_path}: no train-visual settings to resume from "
+                                f"(runs written before resume existed cannot be resumed)")
+    settings = json.loads(settings_path.read_text())
+    for key, value in (expect or {}).items():
+        if value is None:
+            continue
+        if key not in settings:
+            raise ValueError(f"resume {out}: unknown setting {key!r}")
+        mine = settings[key]
+        if key == "dataset_root":
+            value, mine = str(Path(value).expanduser().resolve()), str(Path(mine).resolve())
+        if json.dumps(value, sort_keys=True) != json.dumps(mine, sort_keys=True):
+            raise ValueError(f"resume {out}: {key}={value!r} differs from the run's {mine!r} ({settings_path})")
+    last = out / "checkpoints" / "last"
+    state_file = last / "training_state" / RESUME_STATE
+    if not state_file.is_file():
+        raise FileNotFoundError(f"{state_file}: the run's last checkpoint holds no training state to resume from")
+    done = int(json.loads(state_file.read_text())["step"])
+    total = int(steps) if steps is not None else int(settings["steps"])
+    if total <= done:
+        raise ValueError(f"resume {out}: the run is at step {done}; steps={total} must be larger")
+    return _train(out, {**settings, "steps": total}, device=device, torch_threads=torch_threads, progress=progress,
+                  resume_from=last.resolve())
+
+
+def _train(out: Path, settings: dict[str, Any], *, device: str, torch_threads: int | None,
+           progress: Callable[[str], None] | None, resume_from: Path | None) -> dict[str, Any]:
+    """The training loop of ``train_visual`` / ``resume_visual``."""
     import torch
     from lerobot.datasets import LeRobotDataset
+    from lerobot.utils.random_utils import get_rng_state, set_rng_state
 
     from vividex_envs.lerobot.augment import CloudAugmentation
     from vividex_envs.lerobot.dataset import CLOUD_KEY, load_journal
+    from vividex_envs.rl.train_state import stop_signals_interrupt
 
+    save_state, load_state = _lerobot_training_state()
     say = progress or (lambda _m: None)
-    root = Path(dataset_root).expanduser().resolve()
+    root = Path(settings["dataset_root"])
+    steps, batch_size, log_every = int(settings["steps"]), int(settings["batch_size"]), int(settings["log_every"])
     journal = load_journal(root) or {}
-    repo_id = repo_id or journal.get("repo_id") or f"local/{root.name}"
-    out = Path(out_dir).expanduser()
-    if (out / "checkpoints").exists():
-        raise FileExistsError(f"{out} already holds checkpoints; choose another --out")
-    if int(steps) <= 0 or int(batch_size) <= 0:
-        raise ValueError(f"steps and batch_size must be positive, got {steps!r}, {batch_size!r}")
-    torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
+    repo_id = settings["repo_id"] or journal.get("repo_id") or f"local/{root.name}"
+    cloud_frame, overrides = settings["cloud_frame"], settings["overrides"]
+    torch.manual_seed(settings["seed"])
+    rng = np.random.default_rng(settings["seed"])
     if torch_threads:
         torch.set_num_threads(int(torch_threads))
 
     frames = _collected_frames(journal) or {"world"}
-    if (cloud_jitter or cloud_resample) and len(frames) != 1:
+    if (settings["cloud_jitter"] or settings["cloud_resample"]) and len(frames) != 1:
         raise ValueError(f"cloud_jitter / cloud_resample need one cloud frame; the sources were collected with {sorted(frames)}")
-    augment = CloudAugmentation(float(cloud_jitter), bool(cloud_resample), min(frames))
+    augment = CloudAugmentation(float(settings["cloud_jitter"]), bool(settings["cloud_resample"]), min(frames))
     ds = LeRobotDataset(repo_id, root=root)
     if cloud_frame is not None:
         overrides = {**(overrides or {}), "point_cloud_channels": _frame_channels(ds.meta, journal, cloud_frame)}
+    policy_type = settings["policy_type"]
     policy, pre, post = make_policy_for_dataset(policy_type, ds.meta, overrides, device)
     cfg = policy.config
     obs_keys = [k for k in cfg.input_features]
@@ -195,46 +268,102 @@ def train_visual(
     opt_cfg = cfg.get_optimizer_preset()
     optimizer = opt_cfg.build(policy.get_optim_params())
     sched_cfg = cfg.get_scheduler_preset()
-    scheduler = sched_cfg.build(optimizer, int(steps)) if sched_cfg is not None else None
+    scheduler = sched_cfg.build(optimizer, steps) if sched_cfg is not None else None
     grad_clip = getattr(opt_cfg, "grad_clip_norm", None)
 
-    policy.train()
     losses: list[tuple[int, float]] = []
-    acc, n_acc = 0.0, 0
-    t0 = time.perf_counter()
-    save_every = int(save_every) if save_every else int(steps)
-    ckpt = None
-    for step in range(1, int(steps) + 1):
-        raw = sampler.sample(rng, int(batch_size))
+    acc, n_acc, seconds, start = 0.0, 0, 0.0, 0
+    if resume_from is None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / RUN_SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
+    else:
+        from safetensors.torch import load_model
+
+        load_model(policy, str(resume_from / "pretrained_model" / "model.safetensors"))
+        start, optimizer, scheduler = load_state(resume_from, optimizer, scheduler)
+        extra = json.loads((resume_from / "training_state" / RESUME_STATE).read_text())
+        rng.bit_generator.state = extra["sampler_rng"]
+        losses = [tuple(x) for x in extra["losses"]]
+        acc, n_acc, seconds = float(extra["loss_acc"]), int(extra["loss_n"]), float(extra["seconds"])
+        (out / RUN_SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
+        say(f"resumed {out} at step {start} of {steps}")
+
+    def checkpoint(step: int) -> Path:
+        d = save_checkpoint(out, step, policy, pre, post, journal, root, repo_id, keep_last=False)
+        save_state(d.parent, step, optimizer, scheduler)
+        state = {"step": step, "sampler_rng": rng.bit_generator.state, "losses": losses, "loss_acc": acc,
+                 "loss_n": n_acc, "seconds": seconds + (time.perf_counter() - t0)}
+        (d.parent / "training_state" / RESUME_STATE).write_text(json.dumps(state) + "\n")
+        _point_last(out, step)
+        return d
+
+    def update(step: int) -> float:
+        """One optimiser step on a fresh batch; returns the loss."""
+        nonlocal updating
+        raw = sampler.sample(rng, batch_size)
         if augment.active:
             raw[CLOUD_KEY] = augment(raw[CLOUD_KEY], rng)
         batch = pre(_to_torch(raw))
         loss, _ = policy.forward(batch)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        updating = True
         if grad_clip:
             torch.nn.utils.clip_grad_norm_(policy.parameters(), grad_clip)
         optimizer.step()
         if scheduler is not None:
             scheduler.step()
-        acc += float(loss.detach())
-        n_acc += 1
-        if step % log_every == 0 or step == int(steps) or step == 1:
-            losses.append((step, acc / n_acc))
-            say(f"step {step}/{steps} loss {acc / n_acc:.4f} ({(time.perf_counter() - t0) / step:.3f} s/step)")
-            acc, n_acc = 0.0, 0
-        if step % save_every == 0 or step == int(steps):
-            ckpt = save_checkpoint(out, step, policy, pre, post, journal, root, repo_id)
-    dt = time.perf_counter() - t0
-    summary = {"out_dir": str(out), "checkpoint": str(ckpt), "policy_type": policy_type, "steps": int(steps),
-               "batch_size": int(batch_size), "losses": losses, "first_loss": losses[0][1],
-               "last_loss": losses[-1][1], "seconds": dt, "step_s": dt / int(steps), "frames": len(sampler),
-               "seed": int(seed), "cloud_frame": cloud_frame, "augmentation": augment.to_dict()}
+        return float(loss.detach())
+
+    policy.train()
+    t0 = time.perf_counter()
+    save_every = int(settings["save_every"]) if settings["save_every"] else steps
+    ckpt = None
+    done, saved, updating, snapshot = start, start, False, None
+    with stop_signals_interrupt():  # kill <pid> stops the run as Ctrl-C does
+        try:
+            for step in range(start + 1, steps + 1):
+                acc += update(step)
+                n_acc += 1
+                if step % log_every == 0 or step == steps or step == 1:
+                    losses.append((step, acc / n_acc))
+                    acc, n_acc = 0.0, 0
+                done, updating = step, False
+                snapshot = (step, get_rng_state(), rng.bit_generator.state)
+                if losses[-1][0] == step:
+                    say(f"step {step}/{steps} loss {losses[-1][1]:.4f} "
+                        f"({(time.perf_counter() - t0) / (step - start):.3f} s/step)")
+                if step % save_every == 0 or step == steps:
+                    ckpt, saved = checkpoint(step), step
+        except BaseException:
+            # Keep the last finished step, unless the stop came inside an optimiser update.
+            if done > saved and not updating and snapshot is not None and snapshot[0] == done:
+                set_rng_state(snapshot[1])
+                rng.bit_generator.state = snapshot[2]
+                checkpoint(done)
+                say(f"stopped after step {done}: saved {out / 'checkpoints' / f'{done:06d}'}; --resume continues it")
+            raise
+    seconds += time.perf_counter() - t0
+    summary = {"out_dir": str(out), "checkpoint": str(ckpt), "policy_type": policy_type, "steps": steps,
+               "batch_size": batch_size, "losses": losses, "first_loss": losses[0][1],
+               "last_loss": losses[-1][1], "seconds": seconds, "step_s": seconds / steps, "frames": len(sampler),
+               "seed": int(settings["seed"]), "cloud_frame": cloud_frame, "augmentation": augment.to_dict(),
+               "resumed_from_step": start if resume_from is not None else None}
     (out / "train_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
 
-def save_checkpoint(out: Path, step: int, policy, pre, post, journal: dict, root: Path, repo_id: str) -> Path:
+def _lerobot_training_state():
+    """LeRobot's ``save_training_state`` / ``load_training_state`` (``lerobot.common`` from 0.6 on)."""
+    try:
+        from lerobot.common.train_utils import load_training_state, save_training_state
+    except ImportError:  # lerobot 0.5
+        from lerobot.utils.train_utils import load_training_state, save_training_state
+    return save_training_state, load_training_state
+
+
+def save_checkpoint(out: Path, step: int, policy, pre, post, journal: dict, root: Path, repo_id: str,
+                    keep_last: bool = True) -> Path:
     """``OUT/checkpoints/<step>/pretrained_model`` in LeRobot's layout, plus ``vividex.json``."""
     d = out / "checkpoints" / f"{step:06d}" / "pretrained_model"
     d.mkdir(parents=True, exist_ok=True)
@@ -248,11 +377,17 @@ def save_checkpoint(out: Path, step: int, policy, pre, post, journal: dict, root
             "sources": [{"policy": s["policy"], "object": s.get("object"), "env_kwargs": s["env_kwargs"]} for s in sources],
             "step": step}
     (d / "vividex.json").write_text(json.dumps(side, indent=2, default=str) + "\n")
+    if keep_last:
+        _point_last(out, step)
+    return d
+
+
+def _point_last(out: Path, step: int) -> None:
+    """``OUT/checkpoints/last`` -> ``<step>``, moved only once the checkpoint is complete."""
     last = out / "checkpoints" / "last"
     if last.is_symlink() or last.exists():
         last.unlink()
     last.symlink_to(f"{step:06d}")
-    return d
 
 
 def run_lerobot_train(args: Sequence[str]) -> int:

@@ -105,7 +105,7 @@ def _normalise_trajectory(trajectory: str | os.PathLike | None) -> str | None:
 
 
 @contextlib.contextmanager
-def _stop_signals_interrupt():
+def stop_signals_interrupt():
     """While training, SIGTERM and SIGINT raise KeyboardInterrupt, so ``kill <pid>`` stops a run as
     Ctrl-C does (last.zip saved). A shell starts its background jobs with SIGINT ignored, which
     Python keeps: without this, ``kill -INT`` on a ``nohup ... &`` run does nothing."""
@@ -809,7 +809,7 @@ def _train(p, resuming, config, config_path, env_kw, data, stage, seed, total_st
     t0 = time.perf_counter()
     if remaining > 0:
         try:
-            with _stop_signals_interrupt():
+            with stop_signals_interrupt():
                 model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=not resuming,
                             tb_log_name="PPO", progress_bar=bool(progress) and _progress_available())
         except KeyboardInterrupt:
