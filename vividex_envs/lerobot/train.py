@@ -273,10 +273,7 @@ def _train(out: Path, settings: dict[str, Any], *, device: str, torch_threads: i
 
     losses: list[tuple[int, float]] = []
     acc, n_acc, seconds, start = 0.0, 0, 0.0, 0
-    if resume_from is None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / RUN_SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
-    else:
+    if resume_from is not None:
         from safetensors.torch import load_model
 
         load_model(policy, str(resume_from / "pretrained_model" / "model.safetensors"))
@@ -285,8 +282,9 @@ def _train(out: Path, settings: dict[str, Any], *, device: str, torch_threads: i
         rng.bit_generator.state = extra["sampler_rng"]
         losses = [tuple(x) for x in extra["losses"]]
         acc, n_acc, seconds = float(extra["loss_acc"]), int(extra["loss_n"]), float(extra["seconds"])
-        (out / RUN_SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
         say(f"resumed {out} at step {start} of {steps}")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / RUN_SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")  # on resume: the new total
 
     def checkpoint(step: int) -> Path:
         d = save_checkpoint(out, step, policy, pre, post, journal, root, repo_id, keep_last=False)
@@ -297,7 +295,7 @@ def _train(out: Path, settings: dict[str, Any], *, device: str, torch_threads: i
         _point_last(out, step)
         return d
 
-    def update(step: int) -> float:
+    def update() -> float:
         """One optimiser step on a fresh batch; returns the loss."""
         nonlocal updating
         raw = sampler.sample(rng, batch_size)
@@ -323,7 +321,7 @@ def _train(out: Path, settings: dict[str, Any], *, device: str, torch_threads: i
     with stop_signals_interrupt():  # kill <pid> stops the run as Ctrl-C does
         try:
             for step in range(start + 1, steps + 1):
-                acc += update(step)
+                acc += update()
                 n_acc += 1
                 if step % log_every == 0 or step == steps or step == 1:
                     losses.append((step, acc / n_acc))
